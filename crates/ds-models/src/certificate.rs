@@ -1,0 +1,233 @@
+//! The quadratic exponential-stability certificate of Eq. (stability).
+
+use crate::{check_finite_matrix, DynamicalSystem, Error};
+use nalgebra::{DMatrix, DVector, SMatrix, SVector};
+
+/// A quadratic Lyapunov certificate V_L(x) = (x - x*)^T P (x - x*) with decay rate alpha_L:
+/// V_L_dot <= -alpha_L V_L and c1 ||x - x*||^2 <= V_L <= c2 ||x - x*||^2 (paper, Eq. stability),
+/// c1 = lambda_min(P), c2 = lambda_max(P).
+///
+/// Built by [`StabilityCertificate::new`] (validates P and alpha_L) or
+/// [`StabilityCertificate::for_linear`] (solves the Lyapunov equation). A DS that carries one has
+/// checked that it holds for its own f.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StabilityCertificate<const N: usize> {
+    attractor: SVector<f64, N>,
+    lyapunov_matrix: SMatrix<f64, N, N>,
+    decay_rate: f64,
+    c1: f64,
+    c2: f64,
+}
+
+/// Relative tolerance of the symmetry check of P.
+const SYMMETRY_TOL: f64 = 1e-9;
+
+pub(crate) fn to_dynamic<const N: usize>(m: &SMatrix<f64, N, N>) -> DMatrix<f64> {
+    DMatrix::from_iterator(N, N, m.iter().copied())
+}
+
+/// Eigenvalues of a symmetric matrix (construction-time only: allocates).
+pub(crate) fn symmetric_eigenvalues<const N: usize>(m: &SMatrix<f64, N, N>) -> DVector<f64> {
+    to_dynamic(m).symmetric_eigenvalues()
+}
+
+impl<const N: usize> StabilityCertificate<N> {
+    /// A certificate from P (symmetric positive definite) and alpha_L > 0. This validates the
+    /// numbers only; whether it holds for a DS is checked by that DS's constructor
+    /// (e.g. [`crate::LinearDs::with_certificate`]) or by [`StabilityCertificate::check_samples`].
+    pub fn new(
+        attractor: SVector<f64, N>,
+        lyapunov_matrix: SMatrix<f64, N, N>,
+        decay_rate: f64,
+    ) -> Result<Self, Error> {
+        check_finite_matrix("attractor", &attractor)?;
+        check_finite_matrix("Lyapunov matrix P", &lyapunov_matrix)?;
+        if !decay_rate.is_finite() {
+            return Err(Error::NotFinite {
+                what: "decay rate alpha_L",
+            });
+        }
+        if decay_rate <= 0.0 {
+            return Err(Error::NotPositive {
+                what: "decay rate alpha_L",
+                value: decay_rate,
+            });
+        }
+        let asymmetry = (lyapunov_matrix - lyapunov_matrix.transpose()).amax();
+        if asymmetry > SYMMETRY_TOL * lyapunov_matrix.amax().max(1.0) {
+            return Err(Error::NotSymmetric {
+                what: "Lyapunov matrix P",
+                asymmetry,
+            });
+        }
+        let p = 0.5 * (lyapunov_matrix + lyapunov_matrix.transpose());
+        let eig = symmetric_eigenvalues(&p);
+        let (c1, c2) = (eig.min(), eig.max());
+        if c1 <= 0.0 {
+            return Err(Error::NotPositiveDefinite {
+                what: "Lyapunov matrix P",
+                min_eigenvalue: c1,
+            });
+        }
+        Ok(Self {
+            attractor,
+            lyapunov_matrix: p,
+            decay_rate,
+            c1,
+            c2,
+        })
+    }
+
+    /// The certificate of x_dot = A (x - x*) from the Lyapunov equation A^T P + P A = -Q
+    /// (Q symmetric positive definite), with the tightest rate for that P:
+    /// alpha_L = lambda_min(P^{-1/2} Q P^{-1/2}), since V_L_dot = -e^T Q e <= -alpha_L e^T P e.
+    ///
+    /// A is Hurwitz exactly when the solution P is positive definite (Lyapunov's theorem), so an
+    /// unstable A is rejected here with [`Error::UnstableSystem`].
+    pub fn for_linear(
+        a: &SMatrix<f64, N, N>,
+        attractor: SVector<f64, N>,
+        q: &SMatrix<f64, N, N>,
+    ) -> Result<Self, Error> {
+        check_finite_matrix("system matrix A", a)?;
+        check_finite_matrix("attractor", &attractor)?;
+        check_finite_matrix("Lyapunov weight Q", q)?;
+        let q_eig = symmetric_eigenvalues(&(0.5 * (q + q.transpose())));
+        if (q - q.transpose()).amax() > SYMMETRY_TOL * q.amax().max(1.0) {
+            return Err(Error::NotSymmetric {
+                what: "Lyapunov weight Q",
+                asymmetry: (q - q.transpose()).amax(),
+            });
+        }
+        if q_eig.min() <= 0.0 {
+            return Err(Error::NotPositiveDefinite {
+                what: "Lyapunov weight Q",
+                min_eigenvalue: q_eig.min(),
+            });
+        }
+        let max_real_part = max_real_eigenvalue(a);
+        if max_real_part >= -1e-12 * a.amax().max(1.0) {
+            return Err(Error::UnstableSystem { max_real_part });
+        }
+        let p = solve_lyapunov(a, q)?;
+        let eig = symmetric_eigenvalues(&p);
+        if eig.min() <= 0.0 {
+            return Err(Error::UnstableSystem { max_real_part });
+        }
+        // alpha = lambda_min(L^-1 Q L^-T) with P = L L^T.
+        let pd = to_dynamic(&p);
+        let chol = pd.cholesky().ok_or(Error::NotPositiveDefinite {
+            what: "Lyapunov matrix P",
+            min_eigenvalue: eig.min(),
+        })?;
+        let l = chol.l();
+        let l_inv = l
+            .clone()
+            .try_inverse()
+            .ok_or(Error::SingularLyapunovEquation)?;
+        let m = &l_inv * to_dynamic(q) * l_inv.transpose();
+        let m = 0.5 * (&m + m.transpose());
+        let decay_rate = m.symmetric_eigenvalues().min();
+        Self::new(attractor, p, decay_rate)
+    }
+
+    /// Checks the certificate against a linear DS x_dot = A (x - x*): the matrix
+    /// A^T P + P A + alpha_L P must be negative semi-definite (to a relative 1e-9).
+    pub fn check_linear(&self, a: &SMatrix<f64, N, N>) -> Result<(), Error> {
+        let p = &self.lyapunov_matrix;
+        let m = a.transpose() * p + p * a + self.decay_rate * p;
+        let worst = symmetric_eigenvalues(&(0.5 * (m + m.transpose()))).max();
+        if worst > 1e-9 * self.c2 * (1.0 + a.amax()) {
+            return Err(Error::CertificateViolated { worst });
+        }
+        Ok(())
+    }
+
+    /// Checks the decrease condition grad V_L . f <= -alpha_L V_L at the given states, for a DS
+    /// with no closed-form check (relative tolerance 1e-9 of ||grad V_L|| ||f||).
+    pub fn check_samples<D: DynamicalSystem<N> + ?Sized>(
+        &self,
+        ds: &D,
+        states: &[SVector<f64, N>],
+    ) -> Result<(), Error> {
+        let mut worst = f64::NEG_INFINITY;
+        for x in states {
+            let f = ds.velocity(x);
+            let g = self.lyapunov_gradient(x);
+            let excess = g.dot(&f) + self.decay_rate * self.lyapunov(x);
+            if !excess.is_finite() {
+                return Err(Error::NotFinite {
+                    what: "velocity at a checked state",
+                });
+            }
+            if excess > 1e-9 * g.norm() * f.norm() {
+                worst = worst.max(excess);
+            }
+        }
+        if worst > f64::NEG_INFINITY {
+            return Err(Error::CertificateViolated { worst });
+        }
+        Ok(())
+    }
+
+    /// V_L(x) = (x - x*)^T P (x - x*).
+    #[inline]
+    pub fn lyapunov(&self, x: &SVector<f64, N>) -> f64 {
+        let e = x - self.attractor;
+        e.dot(&(self.lyapunov_matrix * e))
+    }
+
+    /// grad V_L(x) = 2 P (x - x*).
+    #[inline]
+    pub fn lyapunov_gradient(&self, x: &SVector<f64, N>) -> SVector<f64, N> {
+        2.0 * (self.lyapunov_matrix * (x - self.attractor))
+    }
+
+    /// x*, the centre of V_L.
+    pub fn attractor(&self) -> &SVector<f64, N> {
+        &self.attractor
+    }
+
+    /// P.
+    pub fn lyapunov_matrix(&self) -> &SMatrix<f64, N, N> {
+        &self.lyapunov_matrix
+    }
+
+    /// alpha_L, the certified decay rate of V_L (1/s): V_L_dot <= -alpha_L V_L.
+    pub fn decay_rate(&self) -> f64 {
+        self.decay_rate
+    }
+
+    /// c1 = lambda_min(P).
+    pub fn c1(&self) -> f64 {
+        self.c1
+    }
+
+    /// c2 = lambda_max(P).
+    pub fn c2(&self) -> f64 {
+        self.c2
+    }
+}
+
+/// The largest real part of the eigenvalues of A (construction-time only).
+pub(crate) fn max_real_eigenvalue<const N: usize>(a: &SMatrix<f64, N, N>) -> f64 {
+    to_dynamic(a)
+        .complex_eigenvalues()
+        .iter()
+        .map(|l| l.re)
+        .fold(f64::NEG_INFINITY, f64::max)
+}
+
+/// Solves A^T P + P A = -Q by vectorisation: (I kron A^T + A^T kron I) vec(P) = -vec(Q).
+fn solve_lyapunov<const N: usize>(
+    a: &SMatrix<f64, N, N>,
+    q: &SMatrix<f64, N, N>,
+) -> Result<SMatrix<f64, N, N>, Error> {
+    let at = to_dynamic(&a.transpose());
+    let eye = DMatrix::<f64>::identity(N, N);
+    let k = eye.kronecker(&at) + at.kronecker(&eye);
+    let rhs = -DVector::from_iterator(N * N, q.iter().copied());
+    let vec_p = k.lu().solve(&rhs).ok_or(Error::SingularLyapunovEquation)?;
+    let p = SMatrix::<f64, N, N>::from_iterator(vec_p.iter().copied());
+    Ok(0.5 * (p + p.transpose()))
+}

@@ -1,0 +1,60 @@
+//! The error type of the ds-models crate.
+
+/// Why a DS or a certificate was rejected.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum Error {
+    /// An input that must be finite contains NaN or infinity.
+    #[error("{what} is not finite")]
+    NotFinite {
+        /// The offending input.
+        what: &'static str,
+    },
+    /// A rate or gain that must be strictly positive is not.
+    #[error("{what} must be positive, found {value}")]
+    NotPositive {
+        /// The offending input.
+        what: &'static str,
+        /// The value given.
+        value: f64,
+    },
+    /// The system matrix has an eigenvalue with non-negative real part: not exponentially stable.
+    #[error("system is not exponentially stable: an eigenvalue has real part {max_real_part}")]
+    UnstableSystem {
+        /// The largest real part among the eigenvalues.
+        max_real_part: f64,
+    },
+    /// A matrix that must be symmetric is not.
+    #[error("{what} is not symmetric (largest |M - M^T| entry {asymmetry})")]
+    NotSymmetric {
+        /// The offending matrix.
+        what: &'static str,
+        /// max |M_ij - M_ji|.
+        asymmetry: f64,
+    },
+    /// A matrix that must be positive definite is not.
+    #[error("{what} is not positive definite (smallest eigenvalue {min_eigenvalue})")]
+    NotPositiveDefinite {
+        /// The offending matrix.
+        what: &'static str,
+        /// Its smallest eigenvalue.
+        min_eigenvalue: f64,
+    },
+    /// The certificate does not hold for this DS: V_L_dot + alpha_L V_L reaches a positive value.
+    #[error(
+        "stability certificate violated: V_L_dot + alpha_L V_L reaches {worst} (must be <= 0)"
+    )]
+    CertificateViolated {
+        /// The largest value found of V_L_dot + alpha_L V_L (per unit ||x - x*||^2 for linear DS).
+        worst: f64,
+    },
+    /// The certificate is centred on another point than the DS attractor.
+    #[error("certificate is centred {distance} away from the attractor")]
+    AttractorMismatch {
+        /// ||x*_certificate - x*_ds||.
+        distance: f64,
+    },
+    /// The Lyapunov equation A^T P + P A = -Q has no unique solution.
+    #[error("the Lyapunov equation A^T P + P A = -Q is singular for this A")]
+    SingularLyapunovEquation,
+}

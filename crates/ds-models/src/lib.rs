@@ -1,0 +1,118 @@
+//! Stable dynamical systems x_dot = f(x) with an attractor x* and a checked stability certificate.
+//!
+//! The paper (Sec. "Background", Eq. stability) needs of a DS its velocity field, a single attractor
+//! (Assumption 1) and an exponential-stability certificate V_L(x) = (x - x*)^T P (x - x*) with
+//! V_L_dot <= -alpha_L V_L and c1 ||x - x*||^2 <= V_L <= c2 ||x - x*||^2, from which the truncation
+//! horizon of Eq. (tfin) is computed (Assumption 2). Where the flow phi_tau(x) is known in closed
+//! form (Sec. "Analytical DS"), [`Flow`] exposes it with its sensitivity d phi_tau / dx.
+//!
+//! Models: [`LinearDs`] x_dot = A (x - x*) for any Hurwitz A (also non-normal), and [`SpiralDs`].
+//! A [`StabilityCertificate`] is never trusted: constructors either derive it (Lyapunov equation) or
+//! verify the one given, and reject unstable or non-finite input with a typed [`Error`].
+//!
+//! Invariants: pure maths (no I/O, clock or threads); `velocity`, `jacobian`, `flow` and
+//! `sensitivity` do not allocate; SI units, time in seconds.
+//!
+//! # Examples
+//! ```
+//! use ds_models::{DynamicalSystem, Flow, SpiralDs, SpiralSettings};
+//! use nalgebra::Vector2;
+//!
+//! let ds = SpiralDs::new(SpiralSettings { decay_rate: 0.5, angular_rate: 2.0, attractor: Vector2::zeros() })?;
+//! let x = Vector2::new(1.0, 0.0);
+//! // The closed-form flow agrees with the velocity field at tau = 0.
+//! let dt = 1e-6;
+//! let fd = (ds.flow(&x, dt) - x) / dt;
+//! assert!((fd - ds.velocity(&x)).norm() < 1e-5);
+//! assert_eq!(ds.certificate().decay_rate(), 1.0); // alpha_L = 2 sigma with P = I
+//! # Ok::<(), ds_models::Error>(())
+//! ```
+
+mod certificate;
+mod error;
+mod linear;
+mod spiral;
+
+pub use certificate::StabilityCertificate;
+pub use error::Error;
+pub use linear::{matrix_exponential, LinearDs};
+pub use spiral::{SpiralDs, SpiralSettings};
+
+use nalgebra::{SMatrix, SVector};
+
+/// An autonomous, stable DS x_dot = f(x) (paper, Sec. "Dynamical Systems", Assumptions 1-2).
+pub trait DynamicalSystem<const N: usize>: Send + Sync {
+    /// f(x), the commanded velocity (state units per second).
+    fn velocity(&self, x: &SVector<f64, N>) -> SVector<f64, N>;
+    /// J_f(x) = d f / dx, used by the variational equation dS/dt = J_f S of rollout values.
+    fn jacobian(&self, x: &SVector<f64, N>) -> SMatrix<f64, N, N>;
+    /// The attractor x*, the single equilibrium (Assumption 1).
+    fn attractor(&self) -> &SVector<f64, N>;
+    /// The exponential-stability certificate (Eq. stability), checked when the DS was built.
+    fn certificate(&self) -> &StabilityCertificate<N>;
+}
+
+/// A DS whose flow phi_tau(x) is known in closed form (paper, Sec. "Analytical DS").
+pub trait Flow<const N: usize>: DynamicalSystem<N> {
+    /// phi_tau(x): the state reached from x after `tau` seconds (tau >= 0).
+    fn flow(&self, x: &SVector<f64, N>, tau: f64) -> SVector<f64, N>;
+    /// S(tau) = d phi_tau(x) / dx, the sensitivity of the flow to its initial state.
+    fn sensitivity(&self, x: &SVector<f64, N>, tau: f64) -> SMatrix<f64, N, N>;
+    /// Calls `visit(k, phi_{k step}(x))` for k = 0..count, in order. The default calls
+    /// [`Flow::flow`] per sample; linear flows override it with a one-matrix recurrence.
+    fn sample_flow(
+        &self,
+        x: &SVector<f64, N>,
+        step: f64,
+        count: usize,
+        visit: &mut dyn FnMut(usize, &SVector<f64, N>),
+    ) {
+        for k in 0..count {
+            visit(k, &self.flow(x, k as f64 * step));
+        }
+    }
+}
+
+impl<const N: usize, T: DynamicalSystem<N> + ?Sized> DynamicalSystem<N> for &T {
+    fn velocity(&self, x: &SVector<f64, N>) -> SVector<f64, N> {
+        (**self).velocity(x)
+    }
+    fn jacobian(&self, x: &SVector<f64, N>) -> SMatrix<f64, N, N> {
+        (**self).jacobian(x)
+    }
+    fn attractor(&self) -> &SVector<f64, N> {
+        (**self).attractor()
+    }
+    fn certificate(&self) -> &StabilityCertificate<N> {
+        (**self).certificate()
+    }
+}
+
+impl<const N: usize, T: Flow<N> + ?Sized> Flow<N> for &T {
+    fn flow(&self, x: &SVector<f64, N>, tau: f64) -> SVector<f64, N> {
+        (**self).flow(x, tau)
+    }
+    fn sensitivity(&self, x: &SVector<f64, N>, tau: f64) -> SMatrix<f64, N, N> {
+        (**self).sensitivity(x, tau)
+    }
+    fn sample_flow(
+        &self,
+        x: &SVector<f64, N>,
+        step: f64,
+        count: usize,
+        visit: &mut dyn FnMut(usize, &SVector<f64, N>),
+    ) {
+        (**self).sample_flow(x, step, count, visit)
+    }
+}
+
+pub(crate) fn check_finite_matrix<const R: usize, const C: usize>(
+    what: &'static str,
+    m: &SMatrix<f64, R, C>,
+) -> Result<(), Error> {
+    if m.iter().all(|v| v.is_finite()) {
+        Ok(())
+    } else {
+        Err(Error::NotFinite { what })
+    }
+}

@@ -1,0 +1,112 @@
+//! The spiral DS of the paper's Sec. "Spiral DS".
+
+use crate::{check_finite_matrix, DynamicalSystem, Error, Flow, StabilityCertificate};
+use nalgebra::{Matrix2, SMatrix, SVector, Vector2};
+
+/// Settings of [`SpiralDs`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SpiralSettings {
+    /// sigma > 0: radial decay rate (1/s).
+    pub decay_rate: f64,
+    /// omega: angular rate (rad/s); omega > 0 turns clockwise (MATH-NOTES, "Conventions").
+    pub angular_rate: f64,
+    /// x*: the attractor.
+    pub attractor: Vector2<f64>,
+}
+
+/// The spiral x_dot = A (x - x*), A = [[-sigma, omega], [-omega, -sigma]], with the closed-form flow
+/// phi_tau(x) = x* + e^{-sigma tau} R(-omega tau) (x - x*) (paper, Sec. "Spiral DS"; R the
+/// counter-clockwise rotation). Its certificate is P = I, alpha_L = 2 sigma, c1 = c2 = 1.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SpiralDs {
+    settings: SpiralSettings,
+    a: Matrix2<f64>,
+    certificate: StabilityCertificate<2>,
+}
+
+impl SpiralDs {
+    /// A spiral; sigma must be positive and everything finite.
+    pub fn new(settings: SpiralSettings) -> Result<Self, Error> {
+        check_finite_matrix("attractor", &settings.attractor)?;
+        if !settings.decay_rate.is_finite() || !settings.angular_rate.is_finite() {
+            return Err(Error::NotFinite {
+                what: "spiral rates",
+            });
+        }
+        if settings.decay_rate <= 0.0 {
+            return Err(Error::UnstableSystem {
+                max_real_part: -settings.decay_rate,
+            });
+        }
+        let (s, w) = (settings.decay_rate, settings.angular_rate);
+        let a = Matrix2::new(-s, w, -w, -s);
+        let certificate =
+            StabilityCertificate::new(settings.attractor, Matrix2::identity(), 2.0 * s)?;
+        certificate.check_linear(&a)?;
+        Ok(Self {
+            settings,
+            a,
+            certificate,
+        })
+    }
+
+    /// The settings.
+    pub fn settings(&self) -> &SpiralSettings {
+        &self.settings
+    }
+
+    /// A.
+    pub fn system_matrix(&self) -> &Matrix2<f64> {
+        &self.a
+    }
+
+    /// e^{A tau} = e^{-sigma tau} [[cos w tau, sin w tau], [-sin w tau, cos w tau]].
+    #[inline]
+    fn propagator(&self, tau: f64) -> Matrix2<f64> {
+        let (s, c) = (self.settings.angular_rate * tau).sin_cos();
+        let g = (-self.settings.decay_rate * tau).exp();
+        Matrix2::new(g * c, g * s, -g * s, g * c)
+    }
+}
+
+impl DynamicalSystem<2> for SpiralDs {
+    #[inline]
+    fn velocity(&self, x: &SVector<f64, 2>) -> SVector<f64, 2> {
+        self.a * (x - self.settings.attractor)
+    }
+    #[inline]
+    fn jacobian(&self, _x: &SVector<f64, 2>) -> SMatrix<f64, 2, 2> {
+        self.a
+    }
+    fn attractor(&self) -> &SVector<f64, 2> {
+        &self.settings.attractor
+    }
+    fn certificate(&self) -> &StabilityCertificate<2> {
+        &self.certificate
+    }
+}
+
+impl Flow<2> for SpiralDs {
+    #[inline]
+    fn flow(&self, x: &SVector<f64, 2>, tau: f64) -> SVector<f64, 2> {
+        self.settings.attractor + self.propagator(tau) * (x - self.settings.attractor)
+    }
+    #[inline]
+    fn sensitivity(&self, _x: &SVector<f64, 2>, tau: f64) -> SMatrix<f64, 2, 2> {
+        self.propagator(tau)
+    }
+    fn sample_flow(
+        &self,
+        x: &SVector<f64, 2>,
+        step: f64,
+        count: usize,
+        visit: &mut dyn FnMut(usize, &SVector<f64, 2>),
+    ) {
+        let propagator = self.propagator(step);
+        let mut e = x - self.settings.attractor;
+        for k in 0..count {
+            visit(k, &(self.settings.attractor + e));
+            e = propagator * e;
+        }
+    }
+}

@@ -1,0 +1,54 @@
+//! Balls (circles, spheres) of any dimension: the paper's h(x) = ||x - x_obs|| - r.
+
+use crate::{check_finite, check_positive, Error, SafetyFunction, SafetyValue};
+use nalgebra::SVector;
+
+/// A ball of radius `radius` around `centre`, with the exact signed distance
+/// h(x) = ||x - centre|| - radius (paper, Sec. "Linear DS").
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Ball<const N: usize> {
+    centre: SVector<f64, N>,
+    radius: f64,
+}
+
+impl<const N: usize> Ball<N> {
+    /// A ball; `radius` must be positive and finite, `centre` finite.
+    pub fn new(centre: SVector<f64, N>, radius: f64) -> Result<Self, Error> {
+        check_finite("ball centre", &centre)?;
+        check_positive("ball radius", radius)?;
+        Ok(Self { centre, radius })
+    }
+
+    /// The centre.
+    pub fn centre(&self) -> &SVector<f64, N> {
+        &self.centre
+    }
+
+    /// The radius.
+    pub fn radius(&self) -> f64 {
+        self.radius
+    }
+
+    /// The same ball moved to `centre` (for obstacles that move); `centre` must be finite.
+    pub fn moved_to(&self, centre: SVector<f64, N>) -> Result<Self, Error> {
+        Self::new(centre, self.radius)
+    }
+}
+
+impl<const N: usize> SafetyFunction<N> for Ball<N> {
+    #[inline]
+    fn evaluate(&self, x: &SVector<f64, N>) -> SafetyValue<N> {
+        let d = x - self.centre;
+        let r = d.norm();
+        let gradient = if r > 0.0 { d / r } else { SVector::zeros() };
+        SafetyValue {
+            value: r - self.radius,
+            gradient,
+        }
+    }
+
+    #[inline]
+    fn value(&self, x: &SVector<f64, N>) -> f64 {
+        (x - self.centre).norm() - self.radius
+    }
+}

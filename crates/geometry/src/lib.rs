@@ -1,0 +1,141 @@
+//! Safety functions h(x) for dsreach: signed distances to obstacles, negative inside.
+//!
+//! The paper (Sec. "Methodology", Assumption 3, and Sec. "Analytical DS") scores a state by a
+//! safety function h with the failure region {h < 0}; the reachability value
+//! V(x) = min over tau of h(phi_tau(x)) (Eq. truncated-value) is built on top of it by the
+//! `reach-value` crate. This crate gives h and grad h for the shapes the paper and its follow-ups
+//! use, plus what reference-direction modulation (Sec. "Modulation and CBF as DS Safety Filters")
+//! needs: Gamma(x), the surface normal and the reference direction.
+//!
+//! Invariants:
+//! - Sign convention: h(x) >= 0 is collision-free, h(x) < 0 is inside an obstacle.
+//! - Units: the same length unit as the state (SI metres in the rest of dsreach).
+//! - Pure maths: no I/O, no clock, no threads. Evaluation never allocates and never panics.
+//! - Constructors validate their input and return a typed [`Error`].
+//!
+//! Shapes: [`Ball`] (any dimension), [`StarShape`] (2-D, radius r(phi), e.g. the flower
+//! r = r0 + a cos(k phi)), and parry-backed [`ConvexPolygon`], [`ConvexPolyhedron`],
+//! [`Cuboid`], [`Capsule`], [`Outline`] (2-D non-convex, exact inside and out) and
+//! [`OrientedMesh`] (3-D closed triangle mesh). Combinators: [`Union`] (hard min),
+//! [`SmoothUnion`] (softmin with its error bound) and [`Inflated`] (a safety margin).
+//!
+//! # Examples
+//! ```
+//! use geometry::{Ball, SafetyFunction};
+//! use nalgebra::Vector2;
+//!
+//! let obstacle = Ball::new(Vector2::new(2.0, 0.0), 0.5)?;
+//! let s = obstacle.evaluate(&Vector2::new(4.0, 0.0));
+//! assert!((s.value - 1.5).abs() < 1e-12);
+//! assert!((s.gradient - Vector2::new(1.0, 0.0)).norm() < 1e-12);
+//! # Ok::<(), geometry::Error>(())
+//! ```
+
+mod ball;
+mod error;
+mod modulation;
+mod parry_shapes;
+mod star;
+mod union;
+
+pub use ball::Ball;
+pub use error::Error;
+pub use modulation::ModulationGeometry;
+pub use parry_shapes::{Capsule, ConvexPolygon, ConvexPolyhedron, Cuboid, OrientedMesh, Outline};
+pub use star::{Flower, StarShape};
+pub use union::{Inflated, SmoothUnion, Union};
+
+use nalgebra::SVector;
+
+/// The value of a safety function at one point: h(x) and grad h(x).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SafetyValue<const N: usize> {
+    /// h(x): signed distance (or signed margin), negative inside the obstacle.
+    pub value: f64,
+    /// grad h(x). Zero where h has no gradient and no one-sided choice is natural (the centre of a
+    /// ball); callers that need a direction there apply their own documented tie-break.
+    pub gradient: SVector<f64, N>,
+}
+
+/// A safety function h: R^N -> R with the failure region {h < 0} (paper, Sec. "Backward
+/// Reachability and the Value Function").
+///
+/// Implementations must be allocation-free and panic-free in [`SafetyFunction::evaluate`].
+pub trait SafetyFunction<const N: usize>: Send + Sync {
+    /// h(x) and grad h(x) together.
+    fn evaluate(&self, x: &SVector<f64, N>) -> SafetyValue<N>;
+
+    /// h(x) alone. Override when the value is cheaper than the gradient.
+    fn value(&self, x: &SVector<f64, N>) -> f64 {
+        self.evaluate(x).value
+    }
+
+    /// A lower bound of h over the closed ball of `radius` around `centre`.
+    ///
+    /// This is what Assumption 3 (attractor outside the failure set) and the h_eta cap of the
+    /// value function (MATH-NOTES, "Horizon") need: h_eta = min of h over the eta-ball. The default
+    /// `h(centre) - radius` is exact for a signed distance, which is 1-Lipschitz; shapes whose h is
+    /// not 1-Lipschitz override it.
+    fn lower_bound_on_ball(&self, centre: &SVector<f64, N>, radius: f64) -> f64 {
+        self.value(centre) - radius
+    }
+}
+
+impl<const N: usize, T: SafetyFunction<N> + ?Sized> SafetyFunction<N> for &T {
+    fn evaluate(&self, x: &SVector<f64, N>) -> SafetyValue<N> {
+        (**self).evaluate(x)
+    }
+    fn value(&self, x: &SVector<f64, N>) -> f64 {
+        (**self).value(x)
+    }
+    fn lower_bound_on_ball(&self, centre: &SVector<f64, N>, radius: f64) -> f64 {
+        (**self).lower_bound_on_ball(centre, radius)
+    }
+}
+
+impl<const N: usize, T: SafetyFunction<N> + ?Sized> SafetyFunction<N> for Box<T> {
+    fn evaluate(&self, x: &SVector<f64, N>) -> SafetyValue<N> {
+        (**self).evaluate(x)
+    }
+    fn value(&self, x: &SVector<f64, N>) -> f64 {
+        (**self).value(x)
+    }
+    fn lower_bound_on_ball(&self, centre: &SVector<f64, N>, radius: f64) -> f64 {
+        (**self).lower_bound_on_ball(centre, radius)
+    }
+}
+
+impl<const N: usize, T: SafetyFunction<N> + ?Sized> SafetyFunction<N> for std::sync::Arc<T> {
+    fn evaluate(&self, x: &SVector<f64, N>) -> SafetyValue<N> {
+        (**self).evaluate(x)
+    }
+    fn value(&self, x: &SVector<f64, N>) -> f64 {
+        (**self).value(x)
+    }
+    fn lower_bound_on_ball(&self, centre: &SVector<f64, N>, radius: f64) -> f64 {
+        (**self).lower_bound_on_ball(centre, radius)
+    }
+}
+
+/// Checks that every entry of a vector is finite.
+pub(crate) fn check_finite<const N: usize>(
+    what: &'static str,
+    v: &SVector<f64, N>,
+) -> Result<(), Error> {
+    if v.iter().all(|c| c.is_finite()) {
+        Ok(())
+    } else {
+        Err(Error::NotFinite { what })
+    }
+}
+
+/// Checks that a scalar is finite and strictly positive.
+pub(crate) fn check_positive(what: &'static str, value: f64) -> Result<(), Error> {
+    if !value.is_finite() {
+        Err(Error::NotFinite { what })
+    } else if value <= 0.0 {
+        Err(Error::NotPositive { what, value })
+    } else {
+        Ok(())
+    }
+}

@@ -1,0 +1,158 @@
+//! 2-D star-shaped obstacles with a boundary radius r(phi) around a centre.
+
+use crate::{check_finite, check_positive, Error, Outline, SafetyFunction, SafetyValue};
+use nalgebra::{SVector, Vector2};
+
+/// The "flower" radius profile r(phi) = mean + amplitude cos(lobes (phi - orientation)), the
+/// star obstacle of the paper's head-on figure and of the reference modulation library.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Flower {
+    /// r0: mean radius (length unit of the state).
+    pub mean_radius: f64,
+    /// a: amplitude of the lobes (length unit); `|a| < r0` keeps r(phi) > 0.
+    pub amplitude: f64,
+    /// k: number of lobes.
+    pub lobes: u32,
+    /// Rotation of the profile (radians, counter-clockwise).
+    pub orientation: f64,
+}
+
+impl Flower {
+    /// r(phi).
+    #[inline]
+    pub fn radius(&self, phi: f64) -> f64 {
+        self.mean_radius + self.amplitude * (f64::from(self.lobes) * (phi - self.orientation)).cos()
+    }
+
+    /// dr/dphi.
+    #[inline]
+    pub fn radius_derivative(&self, phi: f64) -> f64 {
+        let k = f64::from(self.lobes);
+        -self.amplitude * k * (k * (phi - self.orientation)).sin()
+    }
+
+    /// max over phi of r(phi).
+    pub fn max_radius(&self) -> f64 {
+        self.mean_radius + self.amplitude.abs()
+    }
+
+    /// min over phi of r(phi).
+    pub fn min_radius(&self) -> f64 {
+        if self.lobes == 0 {
+            self.mean_radius + self.amplitude
+        } else {
+            self.mean_radius - self.amplitude.abs()
+        }
+    }
+}
+
+/// A 2-D star-shaped obstacle {x : ||x - c|| <= r(phi)}, phi the polar angle of x - c.
+///
+/// Its safety function is the *radial margin* h(x) = ||x - c|| - r(phi): zero exactly on the
+/// boundary, negative inside, equal to Gamma(x) - 1 outside (the paper's h = Gamma - 1 for the star
+/// of Fig. "saddle"). It is not a Euclidean distance (its gradient is not unit length), so
+/// [`SafetyFunction::lower_bound_on_ball`] is overridden with a bound that holds for it. For the
+/// exact signed distance to a polygonal approximation of the same boundary use
+/// [`StarShape::outline`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StarShape {
+    centre: Vector2<f64>,
+    profile: Flower,
+}
+
+impl StarShape {
+    /// A flower-shaped star obstacle; its radius must stay positive for every angle.
+    pub fn flower(centre: Vector2<f64>, profile: Flower) -> Result<Self, Error> {
+        check_finite("star centre", &centre)?;
+        check_positive("star mean radius", profile.mean_radius)?;
+        if !profile.amplitude.is_finite() {
+            return Err(Error::NotFinite {
+                what: "star amplitude",
+            });
+        }
+        if !profile.orientation.is_finite() {
+            return Err(Error::NotFinite {
+                what: "star orientation",
+            });
+        }
+        if profile.min_radius() <= 0.0 {
+            return Err(Error::RadiusNotPositive {
+                min_radius: profile.min_radius(),
+            });
+        }
+        Ok(Self { centre, profile })
+    }
+
+    /// The centre (also the default reference point of modulation).
+    pub fn centre(&self) -> &Vector2<f64> {
+        &self.centre
+    }
+
+    /// The radius profile.
+    pub fn profile(&self) -> &Flower {
+        &self.profile
+    }
+
+    /// The boundary point at polar angle `phi`.
+    pub fn boundary_point(&self, phi: f64) -> Vector2<f64> {
+        self.centre + self.profile.radius(phi) * Vector2::new(phi.cos(), phi.sin())
+    }
+
+    /// The outward unit normal of the boundary at polar angle `phi`: proportional to
+    /// r(phi) e_rho - r'(phi) e_phi.
+    pub fn boundary_normal(&self, phi: f64) -> Vector2<f64> {
+        let (s, c) = phi.sin_cos();
+        let e_rho = Vector2::new(c, s);
+        let e_phi = Vector2::new(-s, c);
+        let n = self.profile.radius(phi) * e_rho - self.profile.radius_derivative(phi) * e_phi;
+        n / n.norm()
+    }
+
+    /// A counter-clockwise polygon through `vertices` boundary points at equal angles, with the
+    /// exact signed distance of [`Outline`].
+    pub fn outline(&self, vertices: usize) -> Result<Outline, Error> {
+        let points: Vec<Vector2<f64>> = (0..vertices)
+            .map(|i| self.boundary_point(std::f64::consts::TAU * i as f64 / vertices as f64))
+            .collect();
+        Outline::new(&points)
+    }
+
+    /// Polar coordinates (rho, phi) of x around the centre.
+    #[inline]
+    pub(crate) fn polar(&self, x: &Vector2<f64>) -> (f64, f64) {
+        let d = x - self.centre;
+        (d.norm(), d.y.atan2(d.x))
+    }
+}
+
+impl SafetyFunction<2> for StarShape {
+    #[inline]
+    fn evaluate(&self, x: &SVector<f64, 2>) -> SafetyValue<2> {
+        let (rho, phi) = self.polar(x);
+        let value = rho - self.profile.radius(phi);
+        if rho == 0.0 {
+            return SafetyValue {
+                value,
+                gradient: Vector2::zeros(),
+            };
+        }
+        let (s, c) = phi.sin_cos();
+        let e_rho = Vector2::new(c, s);
+        let e_phi = Vector2::new(-s, c);
+        SafetyValue {
+            value,
+            gradient: e_rho - (self.profile.radius_derivative(phi) / rho) * e_phi,
+        }
+    }
+
+    fn value(&self, x: &SVector<f64, 2>) -> f64 {
+        let (rho, phi) = self.polar(x);
+        rho - self.profile.radius(phi)
+    }
+
+    /// On the ball, rho >= max(0, rho_c - radius) and r(phi) <= r_max.
+    fn lower_bound_on_ball(&self, centre: &SVector<f64, 2>, radius: f64) -> f64 {
+        let rho_c = (centre - self.centre).norm();
+        (rho_c - radius).max(0.0) - self.profile.max_radius()
+    }
+}
