@@ -1,0 +1,35 @@
+//! The error type of the reach-value crate.
+
+/// Why a value function could not be built or evaluated.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum Error {
+    /// The queried state (or a setting) is NaN or infinite.
+    #[error("{what} is not finite")]
+    NotFinite {
+        /// The offending input.
+        what: &'static str,
+    },
+    /// A setting that must be strictly positive is not.
+    #[error("setting {what} must be positive, found {value}")]
+    NotPositive {
+        /// The setting.
+        what: &'static str,
+        /// The value given.
+        value: f64,
+    },
+    /// Assumption 3 fails: the obstacle reaches into the eta-ball around the attractor.
+    #[error("attractor is not clear of the obstacles: min h over the eta-ball is at most {clearance} (must be > 0)")]
+    AttractorNotClear {
+        /// The lower bound found for min h over the eta-ball.
+        clearance: f64,
+    },
+    /// The adaptive integrator could not reach the horizon.
+    #[error("rollout integration failed at t = {time} s: {reason}")]
+    IntegrationFailed {
+        /// The time reached.
+        time: f64,
+        /// What went wrong.
+        reason: &'static str,
+    },
+}

@@ -1,0 +1,169 @@
+//! The reachability value function of a stable DS and its exact gradient.
+//!
+//! For an autonomous DS x_dot = f(x) and a safety function h (failure set {h < 0}), the paper's
+//! value function is V(x) = min over tau in [0, T(x)] of h(phi_tau(x)) (Eq. truncated-value, Sec.
+//! "Methodology"): the worst safety margin along the nominal rollout up to the horizon T(x) after
+//! which the rollout stays in the eta-ball around the attractor (Assumption 2, Eq. tfin). Its
+//! super-level set {V >= 0} is the maximal forward-invariant subset of {h >= 0} (Proposition 1).
+//!
+//! This crate computes V, grad V and the minimiser tau* for
+//! - DS with a closed-form flow: [`ClosedFormValue`] (Sec. "Analytical DS");
+//! - any DS: [`RolloutValue`], adaptive Dormand-Prince 5(4) with dense output and the variational
+//!   equation dS/dt = J_f S for the gradient (Secs. "Neural ODE", "LPV-DS");
+//! - the smooth softmin over a sampled rollout of the SE(3) section: [`SoftminValue`].
+//!
+//! Following MATH-NOTES, the default horizon is the time-consistent Lyapunov-level one
+//! ([`HorizonRule::LyapunovLevel`]) with the h_eta cap ([`HorizonCap::EtaBall`]), so V is exactly
+//! non-decreasing along the nominal flow; the paper's Eq. (tfin) is [`HorizonRule::PaperTfin`].
+//! The gradient is exact, including the horizon-end term the paper's formula misses, with
+//! documented tie-breaks (see [`ValueFunction`]).
+//!
+//! Sign convention: {V >= 0} is safe; V < 0 means the nominal rollout enters the obstacle.
+//! Invariants: pure maths (no I/O, clock or env); `evaluate` does not allocate and returns a typed
+//! error instead of panicking; the optional `landscape` feature is the only code that spawns
+//! threads (rayon), for figures, never on a control path.
+//!
+//! # Examples
+//! ```
+//! use ds_models::{SpiralDs, SpiralSettings};
+//! use geometry::Ball;
+//! use nalgebra::Vector2;
+//! use reach_value::{ClosedFormSettings, ClosedFormValue, ValueFunction};
+//!
+//! let ds = SpiralDs::new(SpiralSettings { decay_rate: 0.5, angular_rate: 2.0, attractor: Vector2::zeros() })?;
+//! let obstacle = Ball::new(Vector2::new(0.0, -1.0), 0.3)?;
+//! let v = ClosedFormValue::new(ds, obstacle, ClosedFormSettings::default())?;
+//! // Starting on the obstacle's far side, the clockwise spiral runs through it: unsafe.
+//! let unsafe_start = v.evaluate(&Vector2::new(1.2, 0.0))?;
+//! assert!(unsafe_start.value < 0.0);
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+
+/// The README's library example, compiled and run as a doctest.
+#[cfg(doctest)]
+#[doc = include_str!("../../../README.md")]
+struct ReadmeExample;
+
+mod closed_form;
+mod error;
+mod horizon;
+#[cfg(feature = "landscape")]
+mod landscape;
+mod ode;
+mod rollout;
+mod scan;
+mod softmin;
+
+pub use closed_form::{ClosedFormSettings, ClosedFormValue};
+pub use error::Error;
+pub use horizon::{Horizon, HorizonCap, HorizonRule, HorizonTime};
+#[cfg(feature = "landscape")]
+pub use landscape::{landscape, Grid, Landscape};
+pub use rollout::{RolloutSettings, RolloutValue};
+pub use softmin::{softmin, Softmin, SoftminSettings, SoftminValue};
+
+use ds_models::DynamicalSystem;
+use geometry::SafetyFunction;
+use nalgebra::SVector;
+
+/// Where the minimum of h along the rollout is attained.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum MinimiserKind {
+    /// tau* = 0: h increases along the flow from x; grad V = grad h(x).
+    Start,
+    /// 0 < tau* < T(x): grad V = S(tau*)^T grad h(phi_tau*), S = d phi / dx.
+    Interior,
+    /// tau* = T(x): grad V = S^T grad h + (grad h . f(phi_T)) grad T (the horizon-end term).
+    HorizonEnd,
+    /// The window minimum is at least h_eta, so V = h_eta (constant): grad V = 0.
+    Capped,
+}
+
+/// The minimiser tau* of h(phi_tau(x)) over the horizon.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Minimiser {
+    /// tau* (seconds).
+    pub time: f64,
+    /// Where it lies.
+    pub kind: MinimiserKind,
+    /// Another local minimum lies within the tie tolerance; the earliest was taken.
+    pub tie: bool,
+    /// The minimum is a kink (e.g. a rollout through the centre of a ball): the one-sided
+    /// gradient of the head-on rule was used.
+    pub head_on: bool,
+}
+
+/// V(x), grad V(x) and how they were obtained.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ValueSample<const N: usize> {
+    /// V(x): >= 0 safe, < 0 the nominal rollout enters the obstacle.
+    pub value: f64,
+    /// grad V(x) (exact, one-sided at ties and kinks).
+    pub gradient: SVector<f64, N>,
+    /// The minimiser.
+    pub minimiser: Minimiser,
+    /// T(x) (seconds).
+    pub horizon: f64,
+}
+
+/// A reachability value function V (paper, Eq. truncated-value). Sign convention: {V >= 0} is the
+/// safe set, the maximal forward-invariant subset of {h >= 0} (Proposition 1).
+///
+/// Tie-breaks, deterministic and the same for every implementation:
+/// - several local minima within the tie tolerance: the earliest along the rollout wins
+///   ([`Minimiser::tie`] is set);
+/// - an interior minimum that is a kink (the path crosses a ridge of h, e.g. a ball's centre): the
+///   gradient across the path, rescaled to ||grad h||; exactly head-on (no across component), grad h
+///   is replaced by f(phi_tau*) rotated +90 degrees (2-D) or a fixed perpendicular (N-D)
+///   ([`Minimiser::head_on`] is set). Without this the gradient comes out parallel to f and a
+///   filter drives the state backwards (MATH-NOTES).
+pub trait ValueFunction<const N: usize>: Send + Sync {
+    /// V(x), grad V(x) and the minimiser. Fails only for a non-finite x or a failed integration.
+    fn evaluate(&self, x: &SVector<f64, N>) -> Result<ValueSample<N>, Error>;
+}
+
+impl<const N: usize, T: ValueFunction<N> + ?Sized> ValueFunction<N> for &T {
+    fn evaluate(&self, x: &SVector<f64, N>) -> Result<ValueSample<N>, Error> {
+        (**self).evaluate(x)
+    }
+}
+
+pub(crate) fn check_state<const N: usize>(x: &SVector<f64, N>) -> Result<(), Error> {
+    if x.iter().all(|v| v.is_finite()) {
+        Ok(())
+    } else {
+        Err(Error::NotFinite { what: "state x" })
+    }
+}
+
+pub(crate) fn check_tolerance(what: &'static str, value: f64) -> Result<(), Error> {
+    if !value.is_finite() {
+        return Err(Error::NotFinite { what });
+    }
+    if value <= 0.0 {
+        return Err(Error::NotPositive { what, value });
+    }
+    Ok(())
+}
+
+/// Validates what every value function shares and returns the cap h_eta (Assumption 3).
+pub(crate) fn validate_common<const N: usize>(
+    ds: &impl DynamicalSystem<N>,
+    safety: &impl SafetyFunction<N>,
+    horizon: &Horizon,
+    cap: HorizonCap,
+    time_tolerance: f64,
+    tie_tolerance: f64,
+) -> Result<f64, Error> {
+    horizon.validate()?;
+    check_tolerance("time_tolerance", time_tolerance)?;
+    check_tolerance("tie_tolerance", tie_tolerance)?;
+    let clearance = safety.lower_bound_on_ball(ds.attractor(), horizon.eta);
+    if clearance.is_nan() || clearance <= 0.0 {
+        return Err(Error::AttractorNotClear { clearance });
+    }
+    Ok(match cap {
+        HorizonCap::EtaBall => clearance,
+        HorizonCap::Off => f64::INFINITY,
+    })
+}

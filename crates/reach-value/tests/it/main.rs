@@ -1,0 +1,10 @@
+//! Integration tests of reach-value: V against independent computations, grad V against finite
+//! differences, Proposition 1 by Monte Carlo, monotonicity along the nominal flow, the head-on
+//! tie-break, the softmin bound, and rejection of bad input.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+mod common;
+mod gradient;
+mod invariance;
+mod settings;
+mod value;

@@ -1,0 +1,154 @@
+//! Every validating constructor rejects bad input with the right error; evaluation of bad states.
+
+use crate::common::*;
+use ds_models::{LinearDs, SpiralDs, SpiralSettings};
+use geometry::Ball;
+use nalgebra::Matrix2;
+use reach_value::{
+    ClosedFormSettings, ClosedFormValue, Error, Horizon, HorizonRule, RolloutSettings,
+    RolloutValue, SoftminSettings, SoftminValue, ValueFunction,
+};
+
+fn ds() -> LinearDs<2> {
+    LinearDs::new(-Matrix2::identity(), V2::zeros()).unwrap()
+}
+
+fn ball() -> Ball<2> {
+    Ball::new(V2::new(2.0, 0.0), 0.5).unwrap()
+}
+
+#[test]
+fn constructors_reject_bad_settings() {
+    let bad_eta = |eta: f64| ClosedFormSettings {
+        horizon: Horizon {
+            rule: HorizonRule::LyapunovLevel,
+            eta,
+        },
+        ..ClosedFormSettings::default()
+    };
+    assert!(matches!(
+        ClosedFormValue::new(ds(), ball(), bad_eta(0.0)),
+        Err(Error::NotPositive { .. })
+    ));
+    assert!(matches!(
+        ClosedFormValue::new(ds(), ball(), bad_eta(f64::NAN)),
+        Err(Error::NotFinite { .. })
+    ));
+    let zero_grid = ClosedFormSettings {
+        grid_intervals: 0,
+        ..ClosedFormSettings::default()
+    };
+    assert!(matches!(
+        ClosedFormValue::new(ds(), ball(), zero_grid),
+        Err(Error::NotPositive { .. })
+    ));
+    let bad_tie = ClosedFormSettings {
+        tie_tolerance: -1.0,
+        ..ClosedFormSettings::default()
+    };
+    assert!(matches!(
+        ClosedFormValue::new(ds(), ball(), bad_tie),
+        Err(Error::NotPositive { .. })
+    ));
+    let bad_rtol = RolloutSettings {
+        relative_tolerance: 0.0,
+        ..RolloutSettings::default()
+    };
+    assert!(matches!(
+        RolloutValue::new(ds(), ball(), bad_rtol),
+        Err(Error::NotPositive { .. })
+    ));
+    let bad_atol = RolloutSettings {
+        absolute_tolerance: f64::INFINITY,
+        ..RolloutSettings::default()
+    };
+    assert!(matches!(
+        RolloutValue::new(ds(), ball(), bad_atol),
+        Err(Error::NotFinite { .. })
+    ));
+    let no_samples = RolloutSettings {
+        samples_per_step: 0,
+        ..RolloutSettings::default()
+    };
+    assert!(matches!(
+        RolloutValue::new(ds(), ball(), no_samples),
+        Err(Error::NotPositive { .. })
+    ));
+    let one_sample = SoftminSettings {
+        horizon: Horizon::default(),
+        samples: 1,
+        sharpness: 10.0,
+    };
+    assert!(matches!(
+        SoftminValue::new(ds(), ball(), one_sample),
+        Err(Error::NotPositive { .. })
+    ));
+    let flat = SoftminSettings {
+        horizon: Horizon::default(),
+        samples: 10,
+        sharpness: 0.0,
+    };
+    assert!(matches!(
+        SoftminValue::new(ds(), ball(), flat),
+        Err(Error::NotPositive { .. })
+    ));
+}
+
+#[test]
+fn obstacle_over_the_attractor_is_rejected() {
+    // Assumption 3: a ball around the attractor, and one reaching into the eta-ball.
+    let over = Ball::new(V2::new(0.1, 0.0), 0.5).unwrap();
+    assert!(matches!(
+        ClosedFormValue::new(ds(), over, ClosedFormSettings::default()),
+        Err(Error::AttractorNotClear { .. })
+    ));
+    let grazing = Ball::new(V2::new(0.5, 0.0), 0.495).unwrap(); // gap 0.005 < eta = 0.01
+    assert!(matches!(
+        RolloutValue::new(ds(), grazing, RolloutSettings::default()),
+        Err(Error::AttractorNotClear { .. })
+    ));
+    let spiral = SpiralDs::new(SpiralSettings {
+        decay_rate: 1.0,
+        angular_rate: 1.0,
+        attractor: V2::new(1.0, 1.0),
+    })
+    .unwrap();
+    assert!(matches!(
+        SoftminValue::new(
+            spiral,
+            Ball::new(V2::new(1.0, 1.2), 0.3).unwrap(),
+            SoftminSettings {
+                horizon: Horizon::default(),
+                samples: 10,
+                sharpness: 5.0
+            }
+        ),
+        Err(Error::AttractorNotClear { .. })
+    ));
+}
+
+#[test]
+fn bad_states_and_failed_integrations_are_typed_errors() {
+    let cf = ClosedFormValue::new(ds(), ball(), ClosedFormSettings::default()).unwrap();
+    assert!(matches!(
+        cf.evaluate(&V2::new(f64::NAN, 0.0)),
+        Err(Error::NotFinite { .. })
+    ));
+    let ro = RolloutValue::new(
+        ds(),
+        ball(),
+        RolloutSettings {
+            max_steps: 2,
+            ..RolloutSettings::default()
+        },
+    )
+    .unwrap();
+    assert!(matches!(
+        ro.evaluate(&V2::new(f64::INFINITY, 0.0)),
+        Err(Error::NotFinite { .. })
+    ));
+    assert!(matches!(
+        ro.evaluate(&V2::new(4.0, 0.0)),
+        Err(Error::IntegrationFailed { .. })
+    ));
+}
