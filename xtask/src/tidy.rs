@@ -10,11 +10,28 @@ const ALLOWED: &[(&str, &[&str])] = &[
     ("geometry", &[]),
     ("ds-models", &[]),
     ("reach-value", &["geometry", "ds-models"]),
-    ("xtask", &["geometry", "ds-models", "reach-value"]),
+    ("safety-qp", &["geometry", "ds-models", "reach-value"]),
+    ("closed-loop", &["geometry", "ds-models", "safety-qp"]),
+    (
+        "xtask",
+        &[
+            "geometry",
+            "ds-models",
+            "reach-value",
+            "safety-qp",
+            "closed-loop",
+        ],
+    ),
 ];
 
 /// Crates that must do no I/O, read no clock or environment and spawn no thread.
-const PURE: &[&str] = &["geometry", "ds-models", "reach-value"];
+const PURE: &[&str] = &[
+    "geometry",
+    "ds-models",
+    "reach-value",
+    "safety-qp",
+    "closed-loop",
+];
 
 /// API paths a pure crate must not name.
 const FORBIDDEN: &[&str] = &[

@@ -1,0 +1,39 @@
+//! Closed-loop simulation of a DS under a safety filter, and the metrics of the paper's tables.
+//!
+//! The filtered system x_dot = f(x) + u(x) (paper, Sec. "The Safety Filter") is integrated either
+//! with classical RK4 at a fixed step, the filter evaluated at every stage ([`simulate`]), or as a
+//! sampled-data loop: the filter runs at a control rate and its output is held (zero-order hold)
+//! while the plant is integrated at a finer step ([`simulate_sampled`]). Traces record every step;
+//! [`Metrics`] computes the numbers of Table I (intervention rate, total effort, peak correction,
+//! path deviation) and of the SE(3) table (intervention lead, correction-active fraction, boundary
+//! distance, RMS command jerk), plus minimum h and goal reaching.
+//!
+//! A run never panics: a filter error ends it with [`RunOutcome::Failed`] and the trace keeps
+//! everything computed before. Pure maths: time is simulated, no clock is read.
+//!
+//! # Examples
+//! ```
+//! use closed_loop::{simulate, RunOutcome, RunSettings};
+//! use ds_models::LinearDs;
+//! use geometry::Ball;
+//! use nalgebra::{Matrix2, Vector2};
+//! use safety_qp::Nominal;
+//!
+//! let ds = LinearDs::new(-Matrix2::identity(), Vector2::zeros())?;
+//! let nominal = Nominal::new(&ds, Ball::new(Vector2::new(5.0, 5.0), 0.5)?);
+//! let settings = RunSettings { step: 0.01, duration: 10.0, goal_tolerance: 0.05, stop_at_goal: true, stall_speed: 1e-3 };
+//! let trace = simulate(&ds, &nominal, Vector2::new(2.0, 0.0), &settings)?;
+//! // x(t) = 2 e^{-t} reaches 0.05 at t = ln 40 = 3.69 s.
+//! let RunOutcome::Reached { time } = trace.outcome else { panic!() };
+//! assert!((time - 40f64.ln()).abs() < 0.011);
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+
+mod metrics;
+mod sim;
+
+pub use metrics::{MetricSettings, Metrics};
+pub use sim::{
+    simulate, simulate_sampled, Error, Hold, RunOutcome, RunSettings, Sample, SampledSettings,
+    Trace,
+};

@@ -1,0 +1,170 @@
+//! The reference-direction modulation baseline (Huber et al.; paper, Sec. "Modulation").
+
+use crate::filters::{check_state, FilterOutcome, FilterStatus, SafetyFilter};
+use crate::Error;
+use ds_models::DynamicalSystem;
+use geometry::{ModulationGeometry, SafetyFunction};
+use nalgebra::{SMatrix, SVector};
+
+/// What modulation does while the flow moves away from an obstacle.
+///
+/// The names follow the reference library's `tail_effect` flag: [`TailEffect::Present`] is
+/// `tail_effect=True` (modulate everywhere), [`TailEffect::Removed`] is `tail_effect=False`, the
+/// "tail-effect rule" of MATH-NOTES: where f . n > 0 the radial eigenvalue is 1 (the tangential
+/// stretch stays).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum TailEffect {
+    /// Modulate also behind the obstacle (the flow is compressed radially while moving away).
+    Present,
+    /// No radial compression while moving away from the obstacle.
+    Removed,
+}
+
+/// Settings of [`ModulationFilter`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ModulationSettings {
+    /// Behaviour behind the obstacle.
+    pub tail_effect: TailEffect,
+}
+
+/// x_dot = M(x) f(x) with M = E D E^-1 per obstacle (paper, Sec. "Modulation"), in the convention
+/// of the public reference library (MATH-NOTES, "Modulation"; checked against its 80 points):
+/// E = [r, e_1, ..., e_{N-1}] with r the reference direction (towards the reference point) and e
+/// an orthonormal basis of the tangent space of the normal n (in 2-D, e = n rotated +90 degrees);
+/// D = diag(1 - w/Gamma, 1 + w/Gamma, ...) with Gamma clamped at 1 inside the obstacle (so the
+/// radial eigenvalue is 0 there and there is no push-out).
+///
+/// Several obstacles are combined as Khansari-Zadeh and Billard (2012) do: M = M_1 M_2 ... M_K with
+/// weights w_k = prod_{i != k} (Gamma_i - 1) / ((Gamma_k - 1) + (Gamma_i - 1)) (w = 1 for one
+/// obstacle; 0/0 counts as 1/2).
+pub struct ModulationFilter<D, O> {
+    ds: D,
+    obstacles: Vec<O>,
+    settings: ModulationSettings,
+}
+
+impl<D, O> ModulationFilter<D, O> {
+    /// The filter around at least one obstacle.
+    pub fn new(ds: D, obstacles: Vec<O>, settings: ModulationSettings) -> Result<Self, Error> {
+        if obstacles.is_empty() {
+            return Err(Error::NoObstacle);
+        }
+        Ok(Self {
+            ds,
+            obstacles,
+            settings,
+        })
+    }
+}
+
+/// An orthonormal basis of the tangent space of the unit normal n, as the columns 1..N of E.
+fn tangent_basis<const N: usize>(n: &SVector<f64, N>, e: &mut SMatrix<f64, N, N>) {
+    if N == 2 {
+        e[(0, 1)] = -n[1];
+        e[(1, 1)] = n[0];
+        return;
+    }
+    let mut col = 1;
+    let mut basis = [SVector::<f64, N>::zeros(); 8];
+    let dim = N.min(8);
+    basis[0] = *n;
+    let mut found = 1;
+    for axis in 0..N {
+        if found == dim {
+            break;
+        }
+        let mut v = SVector::<f64, N>::zeros();
+        v[axis] = 1.0;
+        for b in &basis[..found] {
+            v -= b * b.dot(&v);
+        }
+        let norm = v.norm();
+        if norm > 1e-8 {
+            basis[found] = v / norm;
+            e.set_column(col, &basis[found]);
+            col += 1;
+            found += 1;
+        }
+    }
+}
+
+impl<D, O> ModulationFilter<D, O> {
+    /// The obstacles.
+    pub fn obstacles(&self) -> &[O] {
+        &self.obstacles
+    }
+}
+
+/// M(x) f: the velocity `f` at x modulated around `obstacles` (see [`ModulationFilter`]).
+pub fn modulate<const N: usize, O: ModulationGeometry<N>>(
+    obstacles: &[O],
+    tail_effect: TailEffect,
+    x: &SVector<f64, N>,
+    f: &SVector<f64, N>,
+) -> SVector<f64, N> {
+    let mut v = *f;
+    for (k, obstacle) in obstacles.iter().enumerate() {
+        let gamma_k = obstacle.gamma(x).max(1.0);
+        let mut weight = 1.0;
+        for (i, other) in obstacles.iter().enumerate() {
+            if i != k {
+                let (a, b) = (gamma_k - 1.0, other.gamma(x).max(1.0) - 1.0);
+                weight *= if a + b > 0.0 { b / (a + b) } else { 0.5 };
+            }
+        }
+        let n = obstacle.normal(x);
+        let r = obstacle.reference_direction(x);
+        if n.norm() == 0.0 || r.norm() == 0.0 {
+            continue; // at the reference point: no direction to modulate along
+        }
+        let mut e = SMatrix::<f64, N, N>::zeros();
+        e.set_column(0, &r);
+        tangent_basis(&n, &mut e);
+        let Some(e_inv) = e.try_inverse() else {
+            continue;
+        };
+        let mut radial = 1.0 - weight / gamma_k;
+        if tail_effect == TailEffect::Removed && v.dot(&n) > 0.0 {
+            radial = 1.0;
+        }
+        let tangential = 1.0 + weight / gamma_k;
+        let mut coefficients = e_inv * v;
+        coefficients[0] *= radial;
+        for j in 1..N {
+            coefficients[j] *= tangential;
+        }
+        v = e * coefficients;
+    }
+    v
+}
+
+impl<const N: usize, D, O> SafetyFilter<N> for ModulationFilter<D, O>
+where
+    D: DynamicalSystem<N>,
+    O: ModulationGeometry<N> + SafetyFunction<N>,
+{
+    fn filter(&self, x: &SVector<f64, N>) -> Result<FilterOutcome<N>, Error> {
+        check_state(x)?;
+        let f = self.ds.velocity(x);
+        let command = modulate(&self.obstacles, self.settings.tail_effect, x, &f);
+        let correction = command - f;
+        let safety = self
+            .obstacles
+            .iter()
+            .map(|o| o.value(x))
+            .fold(f64::INFINITY, f64::min);
+        Ok(FilterOutcome {
+            command,
+            nominal: f,
+            correction,
+            slack: 0.0,
+            status: if correction.iter().all(|c| *c == 0.0) {
+                FilterStatus::Passthrough
+            } else {
+                FilterStatus::Corrected
+            },
+            value: None,
+            safety,
+        })
+    }
+}
