@@ -17,7 +17,7 @@ usage: cargo xtask <command> [options]
 commands:
   reproduce-paper [--only <id>] [--out <dir>]
       Regenerate the paper's figures and tables (default output: docs/paper/).
-      Ids: spiral-landscape
+      Ids: spiral-landscape, table1, headon, main-a
   tidy
       Check the crate graph and the purity of the maths crates (ARCHITECTURE.md).
   help
@@ -71,39 +71,84 @@ fn reproduce_paper(args: &[String]) -> Result<()> {
             other => bail!("unknown option `{other}`\n\n{USAGE}"),
         }
     }
+    plot::register_fonts()?;
+    reproduce_into(&out, only.as_deref(), true)
+}
+
+/// Runs the outputs (all, or the one with id `only`) into `out` and writes `results.json` there,
+/// keeping the entries of outputs not run this time. An output that fails does not stop the
+/// others; the command then fails at the end, after writing what succeeded.
+pub fn reproduce_into(out: &Path, only: Option<&str>, progress: bool) -> Result<()> {
     let outputs = figures::all();
-    if let Some(id) = &only {
+    if let Some(id) = only {
         if !outputs.iter().any(|o| o.id == id) {
             let ids: Vec<_> = outputs.iter().map(|o| o.id).collect();
             bail!("unknown output id `{id}`; known: {}", ids.join(", "));
         }
     }
-    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
-    plot::register_fonts()?;
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let results_path = out.join("results.json");
+    let mut results: serde_json::Map<String, serde_json::Value> = match std::fs::read(&results_path)
+    {
+        Ok(bytes) if only.is_some() => serde_json::from_slice::<serde_json::Value>(&bytes)
+            .ok()
+            .and_then(|doc| doc.get("outputs").and_then(|o| o.as_object()).cloned())
+            .unwrap_or_default(),
+        _ => serde_json::Map::new(),
+    };
     let selected: Vec<_> = outputs
         .iter()
-        .filter(|o| only.as_deref().is_none_or(|id| id == o.id))
+        .filter(|o| only.is_none_or(|id| id == o.id))
         .collect();
     let total = Instant::now();
+    let mut failed = Vec::new();
     for (k, output) in selected.iter().enumerate() {
-        eprintln!(
-            "[{}/{}] {}: {}",
-            k + 1,
-            selected.len(),
-            output.id,
-            output.title
-        );
-        let start = Instant::now();
-        let written = (output.make)(&out).with_context(|| format!("making {}", output.id))?;
-        for file in written {
-            eprintln!("      wrote {}", file.display());
+        if progress {
+            eprintln!(
+                "[{}/{}] {}: {}",
+                k + 1,
+                selected.len(),
+                output.id,
+                output.title
+            );
         }
-        eprintln!("      done in {:.1} s", start.elapsed().as_secs_f64());
+        let start = Instant::now();
+        match (output.make)(out) {
+            Ok(produced) => {
+                results.insert(
+                    output.id.to_string(),
+                    serde_json::json!({"title": output.title, "results": produced.results}),
+                );
+                if progress {
+                    for file in &produced.files {
+                        eprintln!("      wrote {}", file.display());
+                    }
+                    eprintln!("      done in {:.1} s", start.elapsed().as_secs_f64());
+                }
+            }
+            Err(e) => {
+                eprintln!("      FAILED: {e:#}");
+                failed.push(output.id);
+            }
+        }
     }
-    eprintln!(
-        "reproduce-paper: {} output(s) in {:.1} s",
-        selected.len(),
-        total.elapsed().as_secs_f64()
-    );
+    let doc = serde_json::json!({
+        "generator": "cargo xtask reproduce-paper",
+        "paper": "Vats, Xia, Figueroa: A Reachability-based Safety Certificate for Dynamical System Motion Policies",
+        "outputs": results,
+    });
+    std::fs::write(&results_path, serde_json::to_string_pretty(&doc)? + "\n")
+        .with_context(|| format!("writing {}", results_path.display()))?;
+    if progress {
+        eprintln!("      wrote {}", results_path.display());
+        eprintln!(
+            "reproduce-paper: {} output(s) in {:.1} s",
+            selected.len(),
+            total.elapsed().as_secs_f64()
+        );
+    }
+    if !failed.is_empty() {
+        bail!("{} output(s) failed: {}", failed.len(), failed.join(", "));
+    }
     Ok(())
 }

@@ -1,30 +1,53 @@
-//! One function per figure or table of the paper; [`all`] lists them in output order.
+//! One module per figure or table of the paper; [`all`] lists them in output order.
 
+mod headon;
+mod main_a;
+mod scenario;
 mod spiral_landscape;
+mod table1;
 
 use anyhow::Result;
+use serde_json::Value;
 use std::path::{Path, PathBuf};
 
-/// One reproducible output: an id for `--only`, a title for progress output, and the function
-/// that writes its files into a directory and returns their paths.
+/// What one output wrote: its files, and its numbers and parameters for `results.json`.
+pub struct Produced {
+    pub files: Vec<PathBuf>,
+    pub results: Value,
+}
+
+/// One reproducible output: an id for `--only`, the paper item it reproduces, and the function
+/// that writes its files into a directory.
 pub struct Output {
     pub id: &'static str,
     pub title: &'static str,
-    pub make: fn(&Path) -> Result<Vec<PathBuf>>,
+    pub make: fn(&Path) -> Result<Produced>,
 }
 
 /// Every output of `reproduce-paper`, in order.
 pub fn all() -> Vec<Output> {
-    vec![Output {
-        id: "spiral-landscape",
-        title: "spiral DS, closed-form V landscape with the {V = 0} contour",
-        make: spiral_landscape::make,
-    }]
-}
-
-/// Rounds to 1e-9 so JSON files stay small and identical across runs.
-pub fn round9(v: f64) -> f64 {
-    (v * 1e9).round() / 1e9
+    vec![
+        Output {
+            id: "spiral-landscape",
+            title: "spiral DS, closed-form V landscape with the {V = 0} contour",
+            make: spiral_landscape::make,
+        },
+        Output {
+            id: "table1",
+            title: "Table I and Fig. cbf: three filters on the grazing spiral, with the gain / tail-effect sweep",
+            make: table1::make,
+        },
+        Output {
+            id: "headon",
+            title: "Fig. saddle: head-on approach of a star obstacle, three methods",
+            make: headon::make,
+        },
+        Output {
+            id: "main-a",
+            title: "Fig. main (a): spiral DS, nominal and filtered rollouts over V",
+            make: main_a::make,
+        },
+    ]
 }
 
 #[cfg(test)]
@@ -32,23 +55,23 @@ mod tests {
     #![allow(clippy::unwrap_used)]
 
     /// `cargo test -p xtask` fails when the committed `docs/paper/` is stale: every output is
-    /// regenerated into a temporary folder and compared byte for byte.
+    /// regenerated into a temporary folder and compared byte for byte, and so is results.json.
     #[test]
     fn committed_outputs_are_up_to_date() {
         crate::plot::register_fonts().unwrap();
         let committed = crate::workspace_root().join("docs").join("paper");
         let dir = std::env::temp_dir().join(format!("dsreach-fresh-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
-        for output in super::all() {
-            for file in (output.make)(&dir).unwrap() {
-                let name = file.file_name().unwrap();
-                let old = std::fs::read(committed.join(name)).unwrap_or_default();
-                assert!(
-                    old == std::fs::read(&file).unwrap(),
-                    "docs/paper/{} is stale: run `cargo xtask reproduce-paper`",
-                    name.to_string_lossy()
-                );
-            }
+        crate::reproduce_into(&dir, None, false).unwrap();
+        for entry in std::fs::read_dir(&dir).unwrap() {
+            let file = entry.unwrap().path();
+            let name = file.file_name().unwrap();
+            let old = std::fs::read(committed.join(name)).unwrap_or_default();
+            assert!(
+                old == std::fs::read(&file).unwrap(),
+                "docs/paper/{} is stale: run `cargo xtask reproduce-paper`",
+                name.to_string_lossy()
+            );
         }
         std::fs::remove_dir_all(&dir).unwrap();
     }

@@ -1,0 +1,111 @@
+//! Panel (a) of Fig. "main": the spiral DS with closed-form V, nominal (dashed) and filtered
+//! (solid) rollouts from several starts over the V landscape with {V = 0}.
+
+use super::scenario::{
+    ball_json, path, path_json, round9, run_json, run_settings, spiral, spiral_json,
+    spiral_settings, value_raster, METRICS,
+};
+use super::spiral_landscape::{grid, obstacle};
+use super::Produced;
+use crate::plot::{
+    circle, save, Arrangement, Figure, MapPanel, Marker, MarkerKind, Panel, PALETTE,
+};
+use anyhow::Result;
+use closed_loop::{simulate, Metrics};
+use nalgebra::Vector2;
+use plotters::style::BLACK;
+use reach_value::{ClosedFormSettings, ClosedFormValue, ValueFunction};
+use safety_qp::{InfeasiblePolicy, Nominal, StackedFilter, StackedSettings};
+use serde_json::json;
+use std::path::Path;
+
+const GAINS: StackedSettings = StackedSettings {
+    value_gain: 1.0,
+    safety_gain: 1.0,
+    infeasible: InfeasiblePolicy::Priority,
+};
+
+/// Starts on the circle of radius 2.8: two whose nominal rollout hits the obstacle (V < 0) and
+/// one that is nominally safe.
+pub fn starts() -> Vec<Vector2<f64>> {
+    [75.0f64, 135.0, 315.0]
+        .iter()
+        .map(|d| Vector2::new(2.8 * d.to_radians().cos(), 2.8 * d.to_radians().sin()))
+        .collect()
+}
+
+/// Writes `main_a.{png,svg}`.
+pub fn make(out: &Path) -> Result<Produced> {
+    let ds = spiral()?;
+    let ball = obstacle()?;
+    let value = ClosedFormValue::new(&ds, ball, ClosedFormSettings::default())?;
+    let filter = StackedFilter::new(&ds, &value, ball, GAINS)?;
+    let settings = run_settings(12.0);
+    let g = grid(121);
+    let (raster, zero) = value_raster(&value, &g)?;
+    let mut lines = Vec::new();
+    let mut markers = vec![Marker {
+        at: (0.0, 0.0),
+        kind: MarkerKind::Cross,
+        colour: BLACK,
+        size: 7,
+    }];
+    let mut per_start = Vec::new();
+    for (k, x0) in starts().iter().enumerate() {
+        let nominal = simulate(&ds, &Nominal::new(&ds, ball), *x0, &settings)?;
+        let filtered = simulate(&ds, &filter, *x0, &settings)?;
+        let m = Metrics::of(&filtered, &nominal, &METRICS);
+        let colour = PALETTE[k % PALETTE.len()];
+        lines.push(path(&nominal, colour, true, None));
+        lines.push(path(&filtered, colour, false, None));
+        markers.push(Marker {
+            at: (x0.x, x0.y),
+            kind: MarkerKind::Dot,
+            colour,
+            size: 5,
+        });
+        let nominal_min_h = nominal
+            .samples
+            .iter()
+            .map(|s| s.safety)
+            .fold(f64::INFINITY, f64::min);
+        per_start.push(json!({
+            "start": [round9(x0.x), round9(x0.y)],
+            "value_at_start": round9(value.evaluate(x0)?.value),
+            "nominal_min_h": round9(nominal_min_h),
+            "filtered_min_h": round9(m.min_safety),
+            "intervention_rate": round9(m.intervention_rate),
+            "total_effort": round9(m.total_effort),
+            "goal_time_s": m.goal_time.map(round9),
+            "filtered_path": path_json(&filtered, 20),
+        }));
+    }
+    let figure = Figure {
+        size: (720, 760),
+        caption: "(a) Spiral DS, closed-form V: nominal (dashed) and filtered (solid)".into(),
+        panels: vec![Panel::Map(MapPanel {
+            title: "stacked CBF-on-V + CBF-on-h over V(x), {V = 0} in black".into(),
+            x: (g.x_min, g.x_max),
+            y: (g.y_min, g.y_max),
+            background: Some(raster),
+            contour: zero,
+            obstacles: vec![circle((ball.centre().x, ball.centre().y), ball.radius())],
+            lines,
+            markers,
+        })],
+        arrangement: Arrangement::Row,
+    };
+    let files = save(&figure, out, "main_a")?;
+    let results = json!({
+        "parameters": {
+            "ds": spiral_json(&spiral_settings()),
+            "obstacle": ball_json(&ball),
+            "filter": "stacked CBF-on-V + CBF-on-h (the project's default; CBF-on-V alone can collide from V < 0)",
+            "value_gain_alpha_v": GAINS.value_gain,
+            "safety_gain_alpha_h": GAINS.safety_gain,
+            "run": run_json(&settings),
+        },
+        "starts": per_start,
+    });
+    Ok(Produced { files, results })
+}

@@ -1,0 +1,154 @@
+//! The settings the figures share, and small helpers to turn runs and landscapes into plot data.
+
+use crate::contour::{level_set, GridValues};
+use crate::plot::{Line, Raster};
+use anyhow::{anyhow, Result};
+use closed_loop::{MetricSettings, RunSettings, Trace};
+use ds_models::{DynamicalSystem, Flow, SpiralDs, SpiralSettings};
+use geometry::Ball;
+use nalgebra::Vector2;
+use plotters::style::RGBColor;
+use reach_value::{landscape, Grid, ValueFunction};
+use serde_json::{json, Value};
+
+/// The spiral of the analytical figures: sigma = 0.5 1/s, omega = 2 rad/s, x* = 0.
+pub fn spiral_settings() -> SpiralSettings {
+    SpiralSettings {
+        decay_rate: 0.5,
+        angular_rate: 2.0,
+        attractor: Vector2::zeros(),
+    }
+}
+
+/// The spiral DS.
+pub fn spiral() -> Result<SpiralDs> {
+    Ok(SpiralDs::new(spiral_settings())?)
+}
+
+/// The grazing case of Table I: from x0 = (2.5, 0) the nominal spiral passes a ball of radius 0.3
+/// whose surface is 3% of its radius from the point the spiral reaches at t = 1 s, on the outer
+/// side of the arc (the nominal trajectory grazes it without collision).
+pub fn grazing(ds: &SpiralDs) -> Result<(Vector2<f64>, Ball<2>)> {
+    let x0 = Vector2::new(2.5, 0.0);
+    let p = ds.flow(&x0, 1.0);
+    let v = ds.velocity(&p);
+    let mut n = Vector2::new(-v.y, v.x).normalize();
+    if n.dot(&p) < 0.0 {
+        n = -n;
+    }
+    let radius = 0.3;
+    Ok((x0, Ball::new(p + n * (radius * 1.03), radius)?))
+}
+
+/// Step, duration and goal tolerance of the analytical closed-loop runs.
+pub fn run_settings(duration: f64) -> RunSettings {
+    RunSettings {
+        step: 0.01,
+        duration,
+        goal_tolerance: 0.05,
+        stop_at_goal: false,
+        stall_speed: 1e-2,
+    }
+}
+
+/// eps of the intervention rate (m/s) and the boundary band (m) of the metrics.
+pub const METRICS: MetricSettings = MetricSettings {
+    intervention_threshold: 1e-6,
+    boundary_band: 0.1,
+};
+
+/// Rounds to 1e-9 so JSON files stay small and identical across runs.
+pub fn round9(v: f64) -> f64 {
+    (v * 1e9).round() / 1e9
+}
+
+/// A value landscape as a raster and its zero contour.
+pub fn value_raster(value: &impl ValueFunction<2>, grid: &Grid) -> Result<(Raster, Vec<[f64; 4]>)> {
+    let land = landscape(value, grid);
+    if land.failures > 0 {
+        return Err(anyhow!("{} grid nodes failed to evaluate", land.failures));
+    }
+    Ok(raster(grid, land.values))
+}
+
+/// A raster of values on `grid` and its zero contour.
+pub fn raster(grid: &Grid, values: Vec<f64>) -> (Raster, Vec<[f64; 4]>) {
+    let zero = level_set(
+        &GridValues {
+            x0: grid.x_min,
+            y0: grid.y_min,
+            dx: (grid.x_max - grid.x_min) / (grid.nx - 1) as f64,
+            dy: (grid.y_max - grid.y_min) / (grid.ny - 1) as f64,
+            nx: grid.nx,
+            ny: grid.ny,
+            values: &values,
+        },
+        0.0,
+    );
+    let scale = values.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    (
+        Raster {
+            x_min: grid.x_min,
+            x_max: grid.x_max,
+            y_min: grid.y_min,
+            y_max: grid.y_max,
+            nx: grid.nx,
+            ny: grid.ny,
+            values,
+            scale,
+        },
+        zero,
+    )
+}
+
+/// The path of a run as a plot line.
+pub fn path(trace: &Trace<2>, colour: RGBColor, dashed: bool, label: Option<&str>) -> Line {
+    Line {
+        points: trace
+            .samples
+            .iter()
+            .map(|s| (s.state.x, s.state.y))
+            .collect(),
+        colour,
+        width: 2,
+        dashed,
+        label: label.map(str::to_string),
+    }
+}
+
+/// The path of a run as JSON [[x, y], ...], every `stride`-th sample.
+pub fn path_json(trace: &Trace<2>, stride: usize) -> Value {
+    json!(trace
+        .samples
+        .iter()
+        .step_by(stride.max(1))
+        .map(|s| [round9(s.state.x), round9(s.state.y)])
+        .collect::<Vec<_>>())
+}
+
+/// The settings of a spiral as JSON.
+pub fn spiral_json(s: &SpiralSettings) -> Value {
+    json!({
+        "type": "spiral",
+        "decay_rate_sigma": s.decay_rate,
+        "angular_rate_omega": s.angular_rate,
+        "attractor": [s.attractor.x, s.attractor.y],
+    })
+}
+
+/// A ball as JSON.
+pub fn ball_json(b: &Ball<2>) -> Value {
+    json!({"type": "ball", "centre": [round9(b.centre().x), round9(b.centre().y)], "radius": b.radius()})
+}
+
+/// Run settings as JSON.
+pub fn run_json(r: &RunSettings) -> Value {
+    json!({
+        "integrator": "RK4, filter at every stage",
+        "step_s": r.step,
+        "duration_s": r.duration,
+        "goal_tolerance": r.goal_tolerance,
+        "stop_at_goal": r.stop_at_goal,
+        "stall_speed": r.stall_speed,
+    })
+}
