@@ -12,6 +12,7 @@ const ALLOWED: &[(&str, &[&str])] = &[
     ("reach-value", &["geometry", "ds-models"]),
     ("safety-qp", &["geometry", "ds-models", "reach-value"]),
     ("closed-loop", &["geometry", "ds-models", "safety-qp"]),
+    ("datasets", &[]),
     (
         "xtask",
         &[

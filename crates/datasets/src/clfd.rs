@@ -1,0 +1,87 @@
+//! The CLFD RobotTasks dataset: `.npy` files of SE(3) demonstrations, converted to SI.
+
+use crate::source::{Dataset, Provenance, Source};
+use crate::Error;
+use nalgebra::{Quaternion, UnitQuaternion, Vector3};
+
+/// The four tasks (file stems).
+pub const CLFD_TASKS: [&str; 4] = ["openbox", "bottle2shelf", "platestandingtolying", "pouring"];
+
+/// The unit conversion applied to positions: the stored values (about 18 to 51) look like
+/// centimetres; the source does not say. Recorded here so every consumer can see the assumption.
+pub const CLFD_UNIT: f64 = 1e-2;
+
+/// One SE(3) demonstration, positions in metres.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PoseDemonstration {
+    /// End-effector positions (m).
+    pub positions: Vec<Vector3<f64>>,
+    /// End-effector orientations.
+    pub orientations: Vec<UnitQuaternion<f64>>,
+}
+
+/// Loads a task's demonstrations (9 per task) and where the file came from.
+pub fn load_clfd(
+    task: &str,
+    source: &Source,
+) -> Result<(Vec<PoseDemonstration>, Provenance), Error> {
+    if !CLFD_TASKS.contains(&task) {
+        return Err(Error::UnknownName {
+            dataset: "CLFD",
+            name: task.to_string(),
+            known: CLFD_TASKS.join(", "),
+        });
+    }
+    let file = format!("{task}.npy");
+    let (bytes, provenance) = source.fetch(Dataset::Clfd, &file)?;
+    Ok((parse_clfd(&bytes, &file)?, provenance))
+}
+
+/// Parses a CLFD `.npy` file: float64, shape (demos, steps, 7) with px, py, pz, qw, qx, qy, qz.
+pub fn parse_clfd(bytes: &[u8], file: &str) -> Result<Vec<PoseDemonstration>, Error> {
+    let corrupt = |reason: String| Error::Corrupt {
+        file: file.to_string(),
+        format: "CLFD .npy",
+        reason,
+    };
+    let npy = npyz::NpyFile::new(bytes).map_err(|e| corrupt(e.to_string()))?;
+    let shape = npy.shape().to_vec();
+    if shape.len() != 3 || shape[2] != 7 || shape[0] == 0 || shape[1] == 0 {
+        return Err(corrupt(format!(
+            "shape {shape:?}, expected (demos, steps, 7)"
+        )));
+    }
+    let values: Vec<f64> = npy.into_vec().map_err(|e| corrupt(e.to_string()))?;
+    let (demos, steps) = (shape[0] as usize, shape[1] as usize);
+    if values.len() != demos * steps * 7 {
+        return Err(corrupt(format!(
+            "{} values for shape {shape:?}",
+            values.len()
+        )));
+    }
+    let mut out = Vec::with_capacity(demos);
+    for d in 0..demos {
+        let mut positions = Vec::with_capacity(steps);
+        let mut orientations = Vec::with_capacity(steps);
+        for s in 0..steps {
+            let r = &values[(d * steps + s) * 7..(d * steps + s + 1) * 7];
+            if r.iter().any(|v| !v.is_finite()) {
+                return Err(corrupt(format!("demo {d}, step {s}: non-finite value")));
+            }
+            let q = Quaternion::new(r[3], r[4], r[5], r[6]);
+            if (q.norm() - 1.0).abs() > 1e-3 {
+                return Err(corrupt(format!(
+                    "demo {d}, step {s}: quaternion norm {}",
+                    q.norm()
+                )));
+            }
+            positions.push(Vector3::new(r[0], r[1], r[2]) * CLFD_UNIT);
+            orientations.push(UnitQuaternion::from_quaternion(q));
+        }
+        out.push(PoseDemonstration {
+            positions,
+            orientations,
+        });
+    }
+    Ok(out)
+}

@@ -1,0 +1,51 @@
+//! The error type of the datasets crate.
+
+use std::path::PathBuf;
+
+/// Why a dataset file could not be had or read.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum Error {
+    /// The name is not one of the dataset's files.
+    #[error("unknown {dataset} entry `{name}`; known: {known}")]
+    UnknownName {
+        /// Which dataset.
+        dataset: &'static str,
+        /// The name asked for.
+        name: String,
+        /// The known names, comma separated.
+        known: String,
+    },
+    /// The file is neither in the local folder nor in the cache, and downloading it failed.
+    #[error("{file} is not available: not in {searched}, and the download from {url} failed ({reason}). Offline? Point DSREACH_DATA_DIR (or --data-dir) at a folder with {layout}")]
+    Unavailable {
+        /// The file.
+        file: String,
+        /// Where it was looked for.
+        searched: String,
+        /// The download address.
+        url: String,
+        /// Why the download failed.
+        reason: String,
+        /// The expected layout of a local folder.
+        layout: String,
+    },
+    /// Reading or writing a file failed.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// The file is not in the expected format.
+    #[error("{file} is not a valid {format} file: {reason}")]
+    Corrupt {
+        /// The file.
+        file: String,
+        /// The expected format.
+        format: &'static str,
+        /// What is wrong.
+        reason: String,
+    },
+}

@@ -1,0 +1,37 @@
+//! The demonstration datasets of the paper, read from their original files and converted to SI.
+//!
+//! - LASA Handwriting (Khansari-Zadeh and Billard): 30 planar shapes, 7 demonstrations each, the
+//!   original MATLAB v5 `.mat` files (compressed elements, a cell array of structs), in mm:
+//!   [`load_lasa`] returns positions in metres and velocities in m/s.
+//! - CLFD RobotTasks (Auddy et al.): SE(3) demonstrations on a Franka, `.npy` files of shape
+//!   (9, 1000, 7) with position (cm, as the source's values suggest) and a scalar-first unit
+//!   quaternion: [`load_clfd`] returns metres and unit quaternions.
+//!
+//! Neither dataset may be redistributed, so nothing is bundled: a [`Source`] finds a file in a
+//! local folder (`--data-dir` or `DSREACH_DATA_DIR`, laid out as `<dir>/lasa/<Shape>.mat` and
+//! `<dir>/clfd/<task>.npy`), else in the cache (`DSREACH_CACHE_DIR`, else `$XDG_CACHE_HOME/dsreach`
+//! or `~/.cache/dsreach`), else downloads it once from the dataset's official repository into
+//! the cache. Every file is checked against the SHA-256 of the known copies: a mismatch warns and
+//! names the file ([`Checksum::Mismatch`]). Offline with nothing cached is a clear error.
+//!
+//! Invariant: this crate (with franka-bridge) is the only one that does file or network I/O.
+//!
+//! # Examples
+//! ```no_run
+//! let source = datasets::Source::from_env();
+//! let shape = datasets::load_lasa("JShape", &source)?;
+//! assert_eq!(shape.demonstrations.len(), 7);
+//! println!("{} from {}", shape.name, shape.provenance.path.display());
+//! # Ok::<(), datasets::Error>(())
+//! ```
+
+mod checksums;
+mod clfd;
+mod error;
+mod lasa;
+mod source;
+
+pub use clfd::{load_clfd, parse_clfd, PoseDemonstration, CLFD_TASKS, CLFD_UNIT};
+pub use error::Error;
+pub use lasa::{load_lasa, parse_lasa, Demonstration, LasaShape, LASA_SHAPES, LASA_UNIT};
+pub use source::{Checksum, Dataset, Provenance, Source};
