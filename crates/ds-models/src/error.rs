@@ -54,6 +54,18 @@ pub enum Error {
         /// ||x*_certificate - x*_ds||.
         distance: f64,
     },
+    /// The LPV-DS parameter lists have different lengths (or none).
+    #[error("LPV-DS needs as many priors, means, covariances and matrices (found {priors}, {means}, {covariances}, {matrices})")]
+    ComponentCount {
+        /// Number of priors.
+        priors: usize,
+        /// Number of means.
+        means: usize,
+        /// Number of covariances.
+        covariances: usize,
+        /// Number of matrices.
+        matrices: usize,
+    },
     /// The Lyapunov equation A^T P + P A = -Q has no unique solution.
     #[error("the Lyapunov equation A^T P + P A = -Q is singular for this A")]
     SingularLyapunovEquation,

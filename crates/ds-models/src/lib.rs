@@ -6,7 +6,8 @@
 //! horizon of Eq. (tfin) is computed (Assumption 2). Where the flow phi_tau(x) is known in closed
 //! form (Sec. "Analytical DS"), [`Flow`] exposes it with its sensitivity d phi_tau / dx.
 //!
-//! Models: [`LinearDs`] x_dot = A (x - x*) for any Hurwitz A (also non-normal), and [`SpiralDs`].
+//! Models: [`LinearDs`] x_dot = A (x - x*) for any Hurwitz A (also non-normal), [`SpiralDs`], and
+//! the LPV-DS [`LpvDs`] (Sec. "LPV-DS"; its parameters serialise to JSON with the `serde` feature).
 //! A [`StabilityCertificate`] is never trusted: constructors either derive it (Lyapunov equation) or
 //! verify the one given, and reject unstable or non-finite input with a typed [`Error`].
 //!
@@ -31,11 +32,13 @@
 mod certificate;
 mod error;
 mod linear;
+mod lpv;
 mod spiral;
 
 pub use certificate::StabilityCertificate;
 pub use error::Error;
 pub use linear::{matrix_exponential, LinearDs};
+pub use lpv::{LpvDs, LpvDsParameters};
 pub use spiral::{SpiralDs, SpiralSettings};
 
 use nalgebra::{SMatrix, SVector};

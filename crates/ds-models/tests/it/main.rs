@@ -2,6 +2,8 @@
 //! their defining inequalities, and rejection of bad input.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+mod lpv;
+
 use ds_models::{
     matrix_exponential, DynamicalSystem, Error, Flow, LinearDs, SpiralDs, SpiralSettings,
     StabilityCertificate,

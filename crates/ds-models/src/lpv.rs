@@ -1,0 +1,315 @@
+//! The LPV-DS of the paper's Sec. "LPV-DS": a GMM-weighted mixture of linear systems.
+
+use crate::certificate::symmetric_eigenvalues;
+use crate::{check_finite_matrix, DynamicalSystem, Error, StabilityCertificate};
+use nalgebra::{SMatrix, SVector};
+
+/// The parameters of an LPV-DS, as learned (and as stored in model files: with the `serde`
+/// feature these derive `Serialize`/`Deserialize`; the JSON schema is these field names with
+/// vectors as arrays and matrices as arrays of rows).
+#[derive(Clone, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct LpvDsParameters<const N: usize> {
+    /// pi_k: mixing weights of the GMM (positive, summing to 1).
+    pub priors: Vec<f64>,
+    /// mu_k: component means (state length unit).
+    #[cfg_attr(feature = "serde", serde(with = "rows::vectors"))]
+    pub means: Vec<SVector<f64, N>>,
+    /// Sigma_k: component covariances (symmetric positive definite).
+    #[cfg_attr(feature = "serde", serde(with = "rows::matrices"))]
+    pub covariances: Vec<SMatrix<f64, N, N>>,
+    /// A_k: the linear systems (1/s).
+    #[cfg_attr(feature = "serde", serde(with = "rows::matrices"))]
+    pub matrices: Vec<SMatrix<f64, N, N>>,
+    /// x*: the attractor.
+    #[cfg_attr(feature = "serde", serde(with = "rows::vector"))]
+    pub attractor: SVector<f64, N>,
+    /// P: the common Lyapunov matrix, A_k^T P + P A_k negative definite for every k.
+    #[cfg_attr(feature = "serde", serde(with = "rows::matrix"))]
+    pub lyapunov_matrix: SMatrix<f64, N, N>,
+}
+
+/// One Gaussian component, with what the posterior needs precomputed.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Component<const N: usize> {
+    mean: SVector<f64, N>,
+    precision: SMatrix<f64, N, N>,
+    /// ln pi_k - 1/2 ln det Sigma_k (the common (2 pi)^{N/2} cancels in the posterior).
+    log_weight: f64,
+    matrix: SMatrix<f64, N, N>,
+}
+
+/// x_dot = sum_k gamma_k(x) A_k (x - x*), gamma_k the GMM posteriors (paper, Sec. "LPV-DS"), with
+/// the certificate V_L = (x - x*)^T P (x - x*), alpha_L = min_k lambda_min(M_k) / lambda_max(P),
+/// M_k = -(A_k^T P + P A_k), checked on construction (every M_k positive definite).
+///
+/// The posteriors are computed in log space, so they stay defined far from the data.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LpvDs<const N: usize> {
+    parameters: LpvDsParameters<N>,
+    components: Vec<Component<N>>,
+    certificate: StabilityCertificate<N>,
+}
+
+impl<const N: usize> LpvDs<N> {
+    /// Validates the parameters and derives the certificate.
+    pub fn new(parameters: LpvDsParameters<N>) -> Result<Self, Error> {
+        let k = parameters.priors.len();
+        if k == 0
+            || parameters.means.len() != k
+            || parameters.covariances.len() != k
+            || parameters.matrices.len() != k
+        {
+            return Err(Error::ComponentCount {
+                priors: k,
+                means: parameters.means.len(),
+                covariances: parameters.covariances.len(),
+                matrices: parameters.matrices.len(),
+            });
+        }
+        check_finite_matrix("attractor", &parameters.attractor)?;
+        let total: f64 = parameters.priors.iter().sum();
+        if parameters
+            .priors
+            .iter()
+            .any(|p| !p.is_finite() || *p <= 0.0)
+            || (total - 1.0).abs() > 1e-6
+        {
+            return Err(Error::NotPositive {
+                what: "GMM priors (each > 0, summing to 1)",
+                value: total,
+            });
+        }
+        let mut components = Vec::with_capacity(k);
+        for i in 0..k {
+            check_finite_matrix("GMM mean", &parameters.means[i])?;
+            check_finite_matrix("GMM covariance", &parameters.covariances[i])?;
+            check_finite_matrix("LPV matrix A_k", &parameters.matrices[i])?;
+            let s = &parameters.covariances[i];
+            let asymmetry = (s - s.transpose()).amax();
+            if asymmetry > 1e-9 * s.amax() {
+                return Err(Error::NotSymmetric {
+                    what: "GMM covariance",
+                    asymmetry,
+                });
+            }
+            let s = 0.5 * (s + s.transpose());
+            let eig = symmetric_eigenvalues(&s);
+            if eig.min() <= 0.0 {
+                return Err(Error::NotPositiveDefinite {
+                    what: "GMM covariance",
+                    min_eigenvalue: eig.min(),
+                });
+            }
+            let precision = s.try_inverse().ok_or(Error::NotPositiveDefinite {
+                what: "GMM covariance",
+                min_eigenvalue: eig.min(),
+            })?;
+            let log_det: f64 = eig.iter().map(|l| l.ln()).sum();
+            components.push(Component {
+                mean: parameters.means[i],
+                precision,
+                log_weight: parameters.priors[i].ln() - 0.5 * log_det,
+                matrix: parameters.matrices[i],
+            });
+        }
+        let p = parameters.lyapunov_matrix;
+        // The certificate: M_k = -(A_k^T P + P A_k) must be positive definite for every k.
+        let probe = StabilityCertificate::new(parameters.attractor, p, 1.0)?;
+        let mut min_m = f64::INFINITY;
+        for a in &parameters.matrices {
+            let m = -(a.transpose() * probe.lyapunov_matrix() + probe.lyapunov_matrix() * a);
+            min_m = min_m.min(symmetric_eigenvalues(&(0.5 * (m + m.transpose()))).min());
+        }
+        if min_m <= 0.0 {
+            return Err(Error::CertificateViolated { worst: -min_m });
+        }
+        let certificate = StabilityCertificate::new(parameters.attractor, p, min_m / probe.c2())?;
+        Ok(Self {
+            parameters,
+            components,
+            certificate,
+        })
+    }
+
+    /// The parameters.
+    pub fn parameters(&self) -> &LpvDsParameters<N> {
+        &self.parameters
+    }
+
+    /// K, the number of components.
+    pub fn components(&self) -> usize {
+        self.components.len()
+    }
+
+    /// The largest log-weight ln(pi_k N_k(x)) (up to the common constant), for the log-sum-exp.
+    #[inline]
+    fn log_terms_max(&self, x: &SVector<f64, N>) -> f64 {
+        self.components
+            .iter()
+            .map(|c| c.log_weight - 0.5 * (x - c.mean).dot(&(c.precision * (x - c.mean))))
+            .fold(f64::NEG_INFINITY, f64::max)
+    }
+
+    /// gamma_k(x) for every component, written into `out` (length K).
+    pub fn posteriors(&self, x: &SVector<f64, N>, out: &mut [f64]) {
+        let max = self.log_terms_max(x);
+        let mut sum = 0.0;
+        for (o, c) in out.iter_mut().zip(&self.components) {
+            *o = (c.log_weight - 0.5 * (x - c.mean).dot(&(c.precision * (x - c.mean))) - max).exp();
+            sum += *o;
+        }
+        for o in out.iter_mut() {
+            *o /= sum;
+        }
+    }
+}
+
+impl<const N: usize> DynamicalSystem<N> for LpvDs<N> {
+    fn velocity(&self, x: &SVector<f64, N>) -> SVector<f64, N> {
+        let e = x - self.parameters.attractor;
+        let max = self.log_terms_max(x);
+        let mut sum = 0.0;
+        let mut v = SVector::<f64, N>::zeros();
+        for c in &self.components {
+            let w =
+                (c.log_weight - 0.5 * (x - c.mean).dot(&(c.precision * (x - c.mean))) - max).exp();
+            sum += w;
+            v += w * (c.matrix * e);
+        }
+        v / sum
+    }
+
+    /// J = sum_k gamma_k A_k + sum_k (A_k e) (grad gamma_k)^T with
+    /// grad gamma_k = gamma_k (g_k - sum_j gamma_j g_j), g_k = -Sigma_k^-1 (x - mu_k).
+    fn jacobian(&self, x: &SVector<f64, N>) -> SMatrix<f64, N, N> {
+        let e = x - self.parameters.attractor;
+        let max = self.log_terms_max(x);
+        let mut sum = 0.0;
+        let mut mean_g = SVector::<f64, N>::zeros();
+        for c in &self.components {
+            let d = x - c.mean;
+            let w = (c.log_weight - 0.5 * d.dot(&(c.precision * d)) - max).exp();
+            sum += w;
+            mean_g -= w * (c.precision * d);
+        }
+        mean_g /= sum;
+        let mut j = SMatrix::<f64, N, N>::zeros();
+        for c in &self.components {
+            let d = x - c.mean;
+            let gamma = (c.log_weight - 0.5 * d.dot(&(c.precision * d)) - max).exp() / sum;
+            let g = -(c.precision * d);
+            j += gamma * c.matrix + (c.matrix * e) * (gamma * (g - mean_g)).transpose();
+        }
+        j
+    }
+
+    fn attractor(&self) -> &SVector<f64, N> {
+        &self.parameters.attractor
+    }
+
+    fn certificate(&self) -> &StabilityCertificate<N> {
+        &self.certificate
+    }
+}
+
+#[cfg(feature = "serde")]
+mod rows {
+    //! Vectors as JSON arrays and matrices as arrays of rows.
+    use nalgebra::{SMatrix, SVector};
+    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+    fn to_rows<const N: usize>(m: &SMatrix<f64, N, N>) -> Vec<Vec<f64>> {
+        (0..N)
+            .map(|i| (0..N).map(|j| m[(i, j)]).collect())
+            .collect()
+    }
+
+    fn from_rows<const N: usize, E: serde::de::Error>(
+        r: Vec<Vec<f64>>,
+    ) -> Result<SMatrix<f64, N, N>, E> {
+        if r.len() != N || r.iter().any(|row| row.len() != N) {
+            return Err(E::custom(format!("expected a {N}x{N} matrix")));
+        }
+        Ok(SMatrix::from_fn(|i, j| r[i][j]))
+    }
+
+    fn from_vec<const N: usize, E: serde::de::Error>(v: Vec<f64>) -> Result<SVector<f64, N>, E> {
+        if v.len() != N {
+            return Err(E::custom(format!(
+                "expected a vector of {N} numbers, found {}",
+                v.len()
+            )));
+        }
+        Ok(SVector::from_fn(|i, _| v[i]))
+    }
+
+    pub mod vector {
+        use super::*;
+        pub fn serialize<S: Serializer, const N: usize>(
+            v: &SVector<f64, N>,
+            s: S,
+        ) -> Result<S::Ok, S::Error> {
+            v.iter().copied().collect::<Vec<_>>().serialize(s)
+        }
+        pub fn deserialize<'de, D: Deserializer<'de>, const N: usize>(
+            d: D,
+        ) -> Result<SVector<f64, N>, D::Error> {
+            from_vec(Vec::<f64>::deserialize(d)?)
+        }
+    }
+
+    pub mod matrix {
+        use super::*;
+        pub fn serialize<S: Serializer, const N: usize>(
+            m: &SMatrix<f64, N, N>,
+            s: S,
+        ) -> Result<S::Ok, S::Error> {
+            to_rows(m).serialize(s)
+        }
+        pub fn deserialize<'de, D: Deserializer<'de>, const N: usize>(
+            d: D,
+        ) -> Result<SMatrix<f64, N, N>, D::Error> {
+            from_rows(Vec::<Vec<f64>>::deserialize(d)?)
+        }
+    }
+
+    pub mod vectors {
+        use super::*;
+        pub fn serialize<S: Serializer, const N: usize>(
+            v: &[SVector<f64, N>],
+            s: S,
+        ) -> Result<S::Ok, S::Error> {
+            v.iter()
+                .map(|x| x.iter().copied().collect::<Vec<_>>())
+                .collect::<Vec<_>>()
+                .serialize(s)
+        }
+        pub fn deserialize<'de, D: Deserializer<'de>, const N: usize>(
+            d: D,
+        ) -> Result<Vec<SVector<f64, N>>, D::Error> {
+            Vec::<Vec<f64>>::deserialize(d)?
+                .into_iter()
+                .map(from_vec)
+                .collect()
+        }
+    }
+
+    pub mod matrices {
+        use super::*;
+        pub fn serialize<S: Serializer, const N: usize>(
+            v: &[SMatrix<f64, N, N>],
+            s: S,
+        ) -> Result<S::Ok, S::Error> {
+            v.iter().map(to_rows).collect::<Vec<_>>().serialize(s)
+        }
+        pub fn deserialize<'de, D: Deserializer<'de>, const N: usize>(
+            d: D,
+        ) -> Result<Vec<SMatrix<f64, N, N>>, D::Error> {
+            Vec::<Vec<Vec<f64>>>::deserialize(d)?
+                .into_iter()
+                .map(from_rows)
+                .collect()
+        }
+    }
+}

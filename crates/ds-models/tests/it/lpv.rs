@@ -1,0 +1,117 @@
+//! The LPV-DS: Jacobian, posteriors, certificate, bad input, JSON round trip.
+
+use ds_models::{DynamicalSystem, Error, LpvDs, LpvDsParameters};
+use nalgebra::{Matrix2, Vector2};
+use rand::{rngs::SmallRng, Rng, SeedableRng};
+
+pub fn parameters() -> LpvDsParameters<2> {
+    LpvDsParameters {
+        priors: vec![0.4, 0.6],
+        means: vec![Vector2::new(-0.05, 0.02), Vector2::new(0.03, -0.01)],
+        covariances: vec![
+            Matrix2::new(4e-4, 1e-4, 1e-4, 3e-4),
+            Matrix2::new(2e-4, -5e-5, -5e-5, 5e-4),
+        ],
+        matrices: vec![
+            Matrix2::new(-1.0, 2.0, -2.0, -1.0),
+            Matrix2::new(-2.0, 0.5, 0.0, -1.0),
+        ],
+        attractor: Vector2::new(0.01, 0.0),
+        lyapunov_matrix: Matrix2::identity(),
+    }
+}
+
+#[test]
+fn jacobian_and_posteriors_are_consistent() {
+    let ds = LpvDs::new(parameters()).unwrap();
+    let mut rng = SmallRng::seed_from_u64(71);
+    let mut gamma = [0.0; 2];
+    for _ in 0..500 {
+        let x = Vector2::new(rng.random_range(-0.2..0.2), rng.random_range(-0.2..0.2));
+        ds.posteriors(&x, &mut gamma);
+        assert!((gamma.iter().sum::<f64>() - 1.0).abs() < 1e-12 && gamma.iter().all(|g| *g >= 0.0));
+        let e = x - ds.attractor();
+        let direct =
+            gamma[0] * (parameters().matrices[0] * e) + gamma[1] * (parameters().matrices[1] * e);
+        assert!((ds.velocity(&x) - direct).norm() < 1e-14);
+        let j = ds.jacobian(&x);
+        for i in 0..2 {
+            let mut d = Vector2::zeros();
+            d[i] = 1e-7;
+            let col = (ds.velocity(&(x + d)) - ds.velocity(&(x - d))) / 2e-7;
+            assert!(
+                (col - j.column(i)).norm() < 1e-6 * (1.0 + j.norm()),
+                "{x:?}"
+            );
+        }
+    }
+    // Far from the data the posteriors are still defined (log-sum-exp).
+    assert!(ds
+        .velocity(&Vector2::new(50.0, -80.0))
+        .iter()
+        .all(|v| v.is_finite()));
+}
+
+#[test]
+fn certificate_holds_at_the_certified_rate() {
+    let ds = LpvDs::new(parameters()).unwrap();
+    let c = ds.certificate();
+    // alpha_L = min_k lambda_min(M_k) / lambda_max(P) with P = I: min(2, 3 - sqrt(1 + 0.25)) / 1.
+    let expected = (3.0 - 1.25f64.sqrt()).min(2.0);
+    assert!(
+        (c.decay_rate() - expected).abs() < 1e-12,
+        "{}",
+        c.decay_rate()
+    );
+    let mut rng = SmallRng::seed_from_u64(72);
+    let states: Vec<_> = (0..2000)
+        .map(|_| Vector2::new(rng.random_range(-0.3..0.3), rng.random_range(-0.3..0.3)))
+        .collect();
+    c.check_samples(&ds, &states).unwrap();
+}
+
+#[test]
+fn bad_parameters_are_rejected() {
+    let mut p = parameters();
+    p.matrices[1] = Matrix2::new(0.5, 0.0, 0.0, -1.0);
+    assert!(matches!(
+        LpvDs::new(p),
+        Err(Error::CertificateViolated { .. })
+    ));
+    let mut p = parameters();
+    p.priors.pop();
+    assert!(matches!(LpvDs::new(p), Err(Error::ComponentCount { .. })));
+    let mut p = parameters();
+    p.priors = vec![0.5, 0.6];
+    assert!(matches!(LpvDs::new(p), Err(Error::NotPositive { .. })));
+    let mut p = parameters();
+    p.covariances[0] = Matrix2::new(1e-4, 0.0, 0.0, -1e-4);
+    assert!(matches!(
+        LpvDs::new(p),
+        Err(Error::NotPositiveDefinite { .. })
+    ));
+    let mut p = parameters();
+    p.means[1].x = f64::NAN;
+    assert!(matches!(LpvDs::new(p), Err(Error::NotFinite { .. })));
+    let mut p = parameters();
+    p.lyapunov_matrix = Matrix2::new(1.0, 0.0, 0.0, -1.0);
+    assert!(matches!(
+        LpvDs::new(p),
+        Err(Error::NotPositiveDefinite { .. })
+    ));
+}
+
+#[cfg(feature = "serde")]
+#[test]
+fn parameters_round_trip_through_json() {
+    let p = parameters();
+    let text = serde_json::to_string(&p).unwrap();
+    assert!(
+        text.contains("\"lyapunov_matrix\":[[1.0,0.0],[0.0,1.0]]"),
+        "{text}"
+    );
+    let back: LpvDsParameters<2> = serde_json::from_str(&text).unwrap();
+    assert_eq!(back, p);
+    let wrong = text.replace("\"attractor\":[0.01,0.0]", "\"attractor\":[0.01]");
+    assert!(serde_json::from_str::<LpvDsParameters<2>>(&wrong).is_err());
+}
