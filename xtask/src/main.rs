@@ -4,6 +4,7 @@
 
 mod contour;
 mod figures;
+mod learn;
 mod plot;
 mod tidy;
 
@@ -18,6 +19,9 @@ commands:
   reproduce-paper [--only <id>] [--out <dir>]
       Regenerate the paper's figures and tables (default output: docs/paper/).
       Ids: spiral-landscape, table1, headon, main-a
+  fit-lpvds [--shape <LASA shape>] [--out <model.json>] [--data-dir <dir>] [--seed <n>]
+      Learn a certified LPV-DS on a LASA shape (default JShape) and write its model JSON
+      (stdout without --out); prints K, fit time and the reproduction metrics.
   tidy
       Check the crate graph and the purity of the maths crates (ARCHITECTURE.md).
   help
@@ -37,6 +41,7 @@ fn run(args: Vec<String>) -> Result<()> {
     };
     match command.as_str() {
         "reproduce-paper" => reproduce_paper(rest),
+        "fit-lpvds" => learn::fit_lpvds_command(rest),
         "tidy" => {
             let root = workspace_root();
             tidy::check_graph(&root)?;

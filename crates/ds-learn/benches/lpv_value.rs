@@ -1,0 +1,44 @@
+//! V + grad V by rollout for the LPV-DS learned on LASA JShape (fixtures/models), 2-D.
+#![allow(missing_docs, clippy::unwrap_used)]
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use ds_models::{LpvDs, LpvDsParameters};
+use geometry::Ball;
+use nalgebra::Vector2;
+use reach_value::{Horizon, HorizonRule, RolloutSettings, RolloutValue, ValueFunction};
+use std::hint::black_box;
+
+fn bench(c: &mut Criterion) {
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../fixtures/models/lpvds_jshape.json"
+    ))
+    .unwrap();
+    let parameters: LpvDsParameters<2> = serde_json::from_str(&text).unwrap();
+    let ds = LpvDs::new(parameters).unwrap();
+    let ball = Ball::new(Vector2::new(-0.012, -0.008), 0.004).unwrap();
+    let settings = RolloutSettings {
+        horizon: Horizon {
+            rule: HorizonRule::LyapunovLevel,
+            eta: 1e-3,
+        },
+        ..RolloutSettings::default()
+    };
+    let v = RolloutValue::new(&ds, ball, settings).unwrap();
+    let xs: Vec<Vector2<f64>> = (0..16)
+        .map(|k| {
+            let a = k as f64 * std::f64::consts::TAU / 16.0;
+            Vector2::new(-0.01 + 0.03 * a.cos(), 0.01 + 0.03 * a.sin())
+        })
+        .collect();
+    c.bench_function("lpvds_jshape_rollout_v_and_grad", |b| {
+        let mut i = 0;
+        b.iter(|| {
+            i = (i + 1) % xs.len();
+            black_box(v.evaluate(black_box(&xs[i])).unwrap())
+        })
+    });
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

@@ -1,0 +1,315 @@
+//! Learning a certified LPV-DS from demonstrations (paper, Sec. "LPV-DS"; Figueroa and Billard's
+//! construction): GMM clustering, then the P-step (a Lyapunov matrix from the data), then the
+//! A-step (least squares on the velocities subject to A_k^T P + P A_k <= -eps I). The joint
+//! problem is bilinear in (P, A_k); it is solved in this order, once: P first from the
+//! demonstrations, then the A_k given P.
+
+use crate::gmm::{select_gmm, Gmm, GmmSettings};
+use crate::stability::{lyapunov_from_data, matrices_from_data};
+use crate::Error;
+use ds_models::{LpvDs, LpvDsParameters};
+use nalgebra::{Matrix2, SVector, Vector2, Vector4};
+
+/// One demonstration: positions (m) and velocities (m/s), same length.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Trajectory {
+    /// Positions.
+    pub positions: Vec<Vector2<f64>>,
+    /// Velocities.
+    pub velocities: Vec<Vector2<f64>>,
+}
+
+/// What the GMM clusters.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum ClusterFeatures {
+    /// Positions only.
+    Position,
+    /// Positions and velocity directions scaled by `weight` times the positions' standard
+    /// deviation (as the reference implementation does), so that segments of the path that pass
+    /// near each other in different directions get different components. The posteriors of the
+    /// learned DS use the position marginal.
+    PositionAndDirection {
+        /// Relative weight of the direction.
+        weight: f64,
+    },
+    /// [`ClusterFeatures::PositionAndDirection`] with each of these weights; the model with the
+    /// lowest mean velocity error on the data (the A-step's own objective) is kept.
+    BestDirectionWeight(&'static [f64]),
+}
+
+/// Settings of [`fit_lpvds`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LpvSettings {
+    /// GMM fitting and model selection (K by BIC).
+    pub gmm: GmmSettings,
+    /// What is clustered.
+    pub features: ClusterFeatures,
+    /// P >= lyapunov_margin I in the P-step (with trace P = 1).
+    pub lyapunov_margin: f64,
+    /// A_k^T P + P A_k <= -stability_margin I in the A-step (1/s with trace P = 1); it lower-bounds
+    /// the certified rate alpha_L.
+    pub stability_margin: f64,
+    /// Keep every `stride`-th sample for the regression (1 = all).
+    pub stride: usize,
+    /// Keep every `cluster_stride`-th of those for the GMM and the P-step (both need far fewer
+    /// points than the regression, and they are most of the learning time).
+    pub cluster_stride: usize,
+}
+
+impl Default for LpvSettings {
+    fn default() -> Self {
+        Self {
+            gmm: GmmSettings {
+                max_components: 15,
+                ..GmmSettings::default()
+            },
+            features: ClusterFeatures::BestDirectionWeight(&[0.5, 1.0, 1.5, 2.0]),
+            lyapunov_margin: 1e-2,
+            stability_margin: 0.03,
+            stride: 1,
+            cluster_stride: 4,
+        }
+    }
+}
+
+/// A learned, certified LPV-DS.
+#[derive(Clone, Debug)]
+pub struct LpvFit {
+    /// The model (its certificate was checked on construction).
+    pub ds: LpvDs<2>,
+    /// BIC of every K tried.
+    pub bic: Vec<(usize, f64)>,
+    /// Samples used.
+    pub samples: usize,
+}
+
+/// The stages [`fit_lpvds`] reports through its progress callback.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Stage {
+    /// Clustering with the chosen K.
+    Clustered {
+        /// K.
+        components: usize,
+    },
+    /// The Lyapunov matrix P is known.
+    Lyapunov,
+    /// The A_k are known and the model is certified.
+    Certified {
+        /// alpha_L.
+        decay_rate: f64,
+    },
+}
+
+/// Learns an LPV-DS converging to `attractor`. The zero-velocity final sample of each
+/// demonstration is dropped for clustering and regression alike (MATH-NOTES).
+pub fn fit_lpvds(
+    demonstrations: &[Trajectory],
+    attractor: Vector2<f64>,
+    settings: &LpvSettings,
+    progress: &mut dyn FnMut(Stage),
+) -> Result<LpvFit, Error> {
+    if settings.stride == 0 || settings.cluster_stride == 0 {
+        return Err(Error::InvalidSetting {
+            what: "stride",
+            reason: "strides must be at least 1",
+        });
+    }
+    if !(settings.stability_margin > 0.0
+        && settings.lyapunov_margin > 0.0
+        && settings.lyapunov_margin < 0.5)
+    {
+        return Err(Error::InvalidSetting {
+            what: "margins",
+            reason: "stability_margin > 0 and 0 < lyapunov_margin < 0.5",
+        });
+    }
+    let mut x = Vec::new();
+    let mut v = Vec::new();
+    for d in demonstrations {
+        if d.positions.len() != d.velocities.len() {
+            return Err(Error::InvalidSetting {
+                what: "trajectory",
+                reason: "positions and velocities differ in length",
+            });
+        }
+        let n = d.positions.len().saturating_sub(1); // drop the final zero-velocity sample
+        for i in (0..n).step_by(settings.stride) {
+            if d.velocities[i].norm() > 0.0 {
+                x.push(d.positions[i]);
+                v.push(d.velocities[i]);
+            }
+        }
+    }
+    if x.iter().chain(&v).any(|p| !p.iter().all(|c| c.is_finite()))
+        || !attractor.iter().all(|c| c.is_finite())
+    {
+        return Err(Error::NotFinite {
+            what: "demonstration samples",
+        });
+    }
+    if x.len() < 20 {
+        return Err(Error::TooFewSamples {
+            what: "LPV-DS",
+            needed: 20,
+            found: x.len(),
+        });
+    }
+    let xs: Vec<Vector2<f64>> = x.iter().step_by(settings.cluster_stride).copied().collect();
+    let vs: Vec<Vector2<f64>> = v.iter().step_by(settings.cluster_stride).copied().collect();
+    let errors: Vec<Vector2<f64>> = x.iter().map(|p| p - attractor).collect();
+    // The P-step is a linear program with one slack per sample: the clustering subset suffices.
+    let subset_errors: Vec<Vector2<f64>> = xs.iter().map(|p| p - attractor).collect();
+    let p = lyapunov_from_data(&subset_errors, &vs, settings.lyapunov_margin)?;
+    progress(Stage::Lyapunov);
+    let candidates: Vec<ClusterFeatures> = match settings.features {
+        ClusterFeatures::BestDirectionWeight(weights) => weights
+            .iter()
+            .map(|&weight| ClusterFeatures::PositionAndDirection { weight })
+            .collect(),
+        other => vec![other],
+    };
+    if candidates.is_empty() {
+        return Err(Error::InvalidSetting {
+            what: "features",
+            reason: "no direction weight to try",
+        });
+    }
+    let mut best: Option<(f64, LpvFit)> = None;
+    for features in candidates {
+        let (gmm, bic) = cluster(&xs, &vs, features, &settings.gmm)?;
+        progress(Stage::Clustered {
+            components: gmm.weights.len(),
+        });
+        let ds = regress(
+            gmm,
+            &x,
+            &v,
+            &errors,
+            attractor,
+            &p,
+            settings.stability_margin,
+        )?;
+        let error = x
+            .iter()
+            .zip(&v)
+            .map(|(xi, vi)| (ds_models::DynamicalSystem::velocity(&ds, xi) - vi).norm())
+            .sum::<f64>()
+            / x.len() as f64;
+        if best.as_ref().is_none_or(|(e, _)| error < *e) {
+            best = Some((
+                error,
+                LpvFit {
+                    ds,
+                    bic,
+                    samples: x.len(),
+                },
+            ));
+        }
+    }
+    let (_, fit) = best.ok_or(Error::InvalidSetting {
+        what: "features",
+        reason: "no candidate",
+    })?;
+    progress(Stage::Certified {
+        decay_rate: ds_models::DynamicalSystem::certificate(&fit.ds).decay_rate(),
+    });
+    Ok(fit)
+}
+
+/// The A-step for a clustering, and the certification of the result.
+fn regress(
+    gmm: Gmm<2>,
+    x: &[Vector2<f64>],
+    v: &[Vector2<f64>],
+    errors: &[Vector2<f64>],
+    attractor: Vector2<f64>,
+    p: &Matrix2<f64>,
+    margin: f64,
+) -> Result<LpvDs<2>, Error> {
+    // Posteriors of the position GMM at every sample, then Phi^T Phi and Phi^T y.
+    let probe = LpvDs::new(LpvDsParameters {
+        priors: gmm.weights.clone(),
+        means: gmm.means.clone(),
+        covariances: gmm.covariances.clone(),
+        matrices: vec![-Matrix2::identity(); gmm.weights.len()],
+        attractor,
+        lyapunov_matrix: Matrix2::identity(),
+    })
+    .map_err(Error::Uncertified)?;
+    let k = gmm.weights.len();
+    let mut gamma = vec![0.0; k];
+    let rows = 2 * x.len();
+    let mut phi = faer::Mat::<f64>::zeros(rows, 4 * k);
+    let mut y = faer::Mat::<f64>::zeros(rows, 1);
+    for (i, (xi, vi)) in x.iter().zip(v).enumerate() {
+        probe.posteriors(xi, &mut gamma);
+        let e = errors[i];
+        for (c, g) in gamma.iter().enumerate() {
+            // (A e)_1 = a11 e1 + a12 e2, (A e)_2 = a21 e1 + a22 e2.
+            phi[(2 * i, 4 * c)] = g * e.x;
+            phi[(2 * i, 4 * c + 1)] = g * e.y;
+            phi[(2 * i + 1, 4 * c + 2)] = g * e.x;
+            phi[(2 * i + 1, 4 * c + 3)] = g * e.y;
+        }
+        y[(2 * i, 0)] = vi.x;
+        y[(2 * i + 1, 0)] = vi.y;
+    }
+    let gram_m = phi.transpose() * &phi;
+    let cross_m = phi.transpose() * &y;
+    let gram: Vec<Vec<f64>> = (0..4 * k)
+        .map(|i| (0..4 * k).map(|j| gram_m[(i, j)]).collect())
+        .collect();
+    let cross: Vec<f64> = (0..4 * k).map(|i| cross_m[(i, 0)]).collect();
+    let matrices = matrices_from_data(&gram, &cross, p, margin)?;
+    // Never return an uncertified model: LpvDs::new checks every M_k.
+    LpvDs::new(LpvDsParameters {
+        priors: gmm.weights,
+        means: gmm.means,
+        covariances: gmm.covariances,
+        matrices,
+        attractor,
+        lyapunov_matrix: *p,
+    })
+    .map_err(Error::Uncertified)
+}
+
+/// The GMM on positions (directly, or as the position marginal of a position-direction GMM).
+fn cluster(
+    x: &[Vector2<f64>],
+    v: &[Vector2<f64>],
+    features: ClusterFeatures,
+    settings: &GmmSettings,
+) -> Result<(Gmm<2>, Vec<(usize, f64)>), Error> {
+    match features {
+        ClusterFeatures::Position | ClusterFeatures::BestDirectionWeight(_) => {
+            select_gmm(x, settings)
+        }
+        ClusterFeatures::PositionAndDirection { weight } => {
+            let mean = x.iter().sum::<Vector2<f64>>() / x.len() as f64;
+            let std =
+                (x.iter().map(|p| (p - mean).norm_squared()).sum::<f64>() / x.len() as f64).sqrt();
+            let scale = weight * std;
+            let features: Vec<SVector<f64, 4>> = x
+                .iter()
+                .zip(v)
+                .map(|(p, d)| {
+                    let u = d / d.norm();
+                    Vector4::new(p.x, p.y, scale * u.x, scale * u.y)
+                })
+                .collect();
+            let (g4, bic) = select_gmm(&features, settings)?;
+            let g = Gmm {
+                weights: g4.weights.clone(),
+                means: g4.means.iter().map(|m| Vector2::new(m[0], m[1])).collect(),
+                covariances: g4
+                    .covariances
+                    .iter()
+                    .map(|c| c.fixed_view::<2, 2>(0, 0).into_owned())
+                    .collect(),
+                log_likelihood: g4.log_likelihood,
+                bic: g4.bic,
+            };
+            Ok((g, bic))
+        }
+    }
+}
