@@ -18,7 +18,8 @@ usage: cargo xtask <command> [options]
 commands:
   reproduce-paper [--only <id>] [--out <dir>]
       Regenerate the paper's figures and tables (default output: docs/paper/).
-      Ids: spiral-landscape, table1, headon, main-a
+      Ids: spiral-landscape, table1, headon, main-a, main-c (main-c needs LASA:
+      DSREACH_DATA_DIR, the cache, or a first-use download)
   fit-lpvds [--shape <LASA shape>] [--out <model.json>] [--data-dir <dir>] [--seed <n>]
       Learn a certified LPV-DS on a LASA shape (default JShape) and write its model JSON
       (stdout without --out); prints K, fit time and the reproduction metrics.
@@ -81,7 +82,8 @@ fn reproduce_paper(args: &[String]) -> Result<()> {
 }
 
 /// Runs the outputs (all, or the one with id `only`) into `out` and writes `results.json` there,
-/// keeping the entries of outputs not run this time. An output that fails does not stop the
+/// keeping the entries of outputs not run (or skipped) this time; entries of outputs that no
+/// longer exist are dropped. An output that fails does not stop the
 /// others; the command then fails at the end, after writing what succeeded.
 pub fn reproduce_into(out: &Path, only: Option<&str>, progress: bool) -> Result<()> {
     let outputs = figures::all();
@@ -95,12 +97,13 @@ pub fn reproduce_into(out: &Path, only: Option<&str>, progress: bool) -> Result<
     let results_path = out.join("results.json");
     let mut results: serde_json::Map<String, serde_json::Value> = match std::fs::read(&results_path)
     {
-        Ok(bytes) if only.is_some() => serde_json::from_slice::<serde_json::Value>(&bytes)
+        Ok(bytes) => serde_json::from_slice::<serde_json::Value>(&bytes)
             .ok()
             .and_then(|doc| doc.get("outputs").and_then(|o| o.as_object()).cloned())
             .unwrap_or_default(),
         _ => serde_json::Map::new(),
     };
+    results.retain(|id, _| outputs.iter().any(|o| o.id == id));
     let selected: Vec<_> = outputs
         .iter()
         .filter(|o| only.is_none_or(|id| id == o.id))
@@ -119,6 +122,12 @@ pub fn reproduce_into(out: &Path, only: Option<&str>, progress: bool) -> Result<
         }
         let start = Instant::now();
         match (output.make)(out) {
+            Ok(produced) if produced.skipped.is_some() => {
+                // Keep what an earlier run recorded for it.
+                if progress {
+                    eprintln!("      skipped; the analytical outputs are unaffected");
+                }
+            }
             Ok(produced) => {
                 results.insert(
                     output.id.to_string(),

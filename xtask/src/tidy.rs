@@ -22,6 +22,8 @@ const ALLOWED: &[(&str, &[&str])] = &[
             "reach-value",
             "safety-qp",
             "closed-loop",
+            "datasets",
+            "ds-learn",
         ],
     ),
 ];

@@ -38,6 +38,25 @@ fn bench(c: &mut Criterion) {
             black_box(v.evaluate(black_box(&xs[i])).unwrap())
         })
     });
+    // The same with a tolerance matched to the task's scale (1 um on a 40 mm shape).
+    let loose = RolloutSettings {
+        relative_tolerance: 1e-5,
+        absolute_tolerance: 1e-8,
+        ..settings
+    };
+    let vl = RolloutValue::new(&ds, ball, loose).unwrap();
+    let worst = xs
+        .iter()
+        .map(|x| (vl.evaluate(x).unwrap().value - v.evaluate(x).unwrap().value).abs())
+        .fold(0.0, f64::max);
+    println!("rtol 1e-5 vs 1e-8: largest V difference {worst:.2e} m");
+    c.bench_function("lpvds_jshape_rollout_v_and_grad_rtol_1e-5", |b| {
+        let mut i = 0;
+        b.iter(|| {
+            i = (i + 1) % xs.len();
+            black_box(vl.evaluate(black_box(&xs[i])).unwrap())
+        })
+    });
 }
 
 criterion_group!(benches, bench);

@@ -53,6 +53,11 @@ pub trait DynamicalSystem<const N: usize>: Send + Sync {
     fn attractor(&self) -> &SVector<f64, N>;
     /// The exponential-stability certificate (Eq. stability), checked when the DS was built.
     fn certificate(&self) -> &StabilityCertificate<N>;
+    /// f(x) and J_f(x) together (the right-hand side of the variational equation); override
+    /// where the two share work.
+    fn velocity_and_jacobian(&self, x: &SVector<f64, N>) -> (SVector<f64, N>, SMatrix<f64, N, N>) {
+        (self.velocity(x), self.jacobian(x))
+    }
 }
 
 /// A DS whose flow phi_tau(x) is known in closed form (paper, Sec. "Analytical DS").
@@ -88,6 +93,9 @@ impl<const N: usize, T: DynamicalSystem<N> + ?Sized> DynamicalSystem<N> for &T {
     }
     fn certificate(&self) -> &StabilityCertificate<N> {
         (**self).certificate()
+    }
+    fn velocity_and_jacobian(&self, x: &SVector<f64, N>) -> (SVector<f64, N>, SMatrix<f64, N, N>) {
+        (**self).velocity_and_jacobian(x)
     }
 }
 

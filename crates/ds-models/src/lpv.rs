@@ -211,7 +211,46 @@ impl<const N: usize> DynamicalSystem<N> for LpvDs<N> {
     fn certificate(&self) -> &StabilityCertificate<N> {
         &self.certificate
     }
+
+    /// One pass over the components for both (the Gaussians are evaluated once), on the stack
+    /// for up to 32 components.
+    fn velocity_and_jacobian(&self, x: &SVector<f64, N>) -> (SVector<f64, N>, SMatrix<f64, N, N>) {
+        let k = self.components.len();
+        if k > STACK_COMPONENTS {
+            return (self.velocity(x), self.jacobian(x));
+        }
+        let e = x - self.parameters.attractor;
+        let mut log = [0.0; STACK_COMPONENTS];
+        let mut grad = [SVector::<f64, N>::zeros(); STACK_COMPONENTS];
+        let mut max = f64::NEG_INFINITY;
+        for (i, c) in self.components.iter().enumerate() {
+            let d = x - c.mean;
+            grad[i] = -(c.precision * d);
+            log[i] = c.log_weight + 0.5 * d.dot(&grad[i]);
+            max = max.max(log[i]);
+        }
+        let mut sum = 0.0;
+        let mut mean_g = SVector::<f64, N>::zeros();
+        for i in 0..k {
+            log[i] = (log[i] - max).exp();
+            sum += log[i];
+            mean_g += log[i] * grad[i];
+        }
+        mean_g /= sum;
+        let mut v = SVector::<f64, N>::zeros();
+        let mut j = SMatrix::<f64, N, N>::zeros();
+        for (i, c) in self.components.iter().enumerate() {
+            let gamma = log[i] / sum;
+            let ae = c.matrix * e;
+            v += gamma * ae;
+            j += gamma * c.matrix + ae * (gamma * (grad[i] - mean_g)).transpose();
+        }
+        (v, j)
+    }
 }
+
+/// Components handled on the stack by `velocity_and_jacobian`.
+const STACK_COMPONENTS: usize = 32;
 
 #[cfg(feature = "serde")]
 mod rows {

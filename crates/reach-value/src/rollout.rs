@@ -51,6 +51,8 @@ impl Default for RolloutSettings {
 /// system x' = f(x), S' = J_f(x) S, S(0) = I (the variational equation, for grad V) with adaptive
 /// Dormand-Prince 5(4). Minima are bracketed on the dense output (`samples_per_step` points per
 /// step) by sign changes of grad h . f and refined on the interpolant with Brent's root finder.
+/// With the h_eta cap (the default) the integration stops when the rollout enters
+/// {V_L <= c1 eta^2}, which gives the same V exactly and is usually much shorter than T(x).
 #[derive(Clone, Debug)]
 pub struct RolloutValue<D, S> {
     ds: D,
@@ -188,14 +190,22 @@ impl<const N: usize, D: DynamicalSystem<N>, S: SafetyFunction<N>> ValueFunction<
             return Ok(tracker.finish(&horizon, self.cap));
         }
         let m = settings.samples_per_step;
+        // With the h_eta cap the integration can stop as soon as the rollout enters the level set
+        // {V_L <= c1 eta^2}: it stays there (V_L decreases), inside the eta-ball, where h >= h_eta,
+        // so nothing later can lower V below the cap. The certified horizon T(x) is only a bound on
+        // that time and can be far longer (alpha_L is conservative for learned DS).
+        let certificate = ds.certificate();
+        let level = certificate.c1() * settings.horizon.eta * settings.horizon.eta;
+        let stop_early = settings.cap == HorizonCap::EtaBall;
+        let mut entered = false;
         let tolerances = Tolerances {
             rtol: settings.relative_tolerance,
             atol: settings.absolute_tolerance,
             max_steps: settings.max_steps,
         };
-        let rhs = |y: &Augmented<N>| Augmented {
-            x: ds.velocity(&y.x),
-            s: ds.jacobian(&y.x) * y.s,
+        let rhs = |y: &Augmented<N>| {
+            let (f, j) = ds.velocity_and_jacobian(&y.x);
+            Augmented { x: f, s: j * y.s }
         };
         let observe = |step: &DenseStep<Augmented<N>>| {
             let mut theta_prev = 0.0;
@@ -223,6 +233,10 @@ impl<const N: usize, D: DynamicalSystem<N>, S: SafetyFunction<N>> ValueFunction<
                 previous = d;
                 theta_prev = theta;
             }
+            if stop_early && certificate.lyapunov(&step.y1.x) <= level {
+                entered = true;
+                return ControlFlow::Break(());
+            }
             ControlFlow::Continue(())
         };
         let end = integrate(rhs, start, t_end, &tolerances, observe).map_err(|f| match f {
@@ -239,7 +253,7 @@ impl<const N: usize, D: DynamicalSystem<N>, S: SafetyFunction<N>> ValueFunction<
                 reason: "state became non-finite",
             },
         })?;
-        if previous < 0.0 {
+        if previous < 0.0 && !entered {
             tracker.offer(candidate(t_end, &end, MinimiserKind::HorizonEnd));
         }
         Ok(tracker.finish(&horizon, self.cap))

@@ -296,7 +296,11 @@ pub fn make(out: &Path) -> Result<Produced> {
         },
         "methods": Value::Object(details),
     });
-    Ok(Produced { files, results })
+    Ok(Produced {
+        files,
+        results,
+        skipped: None,
+    })
 }
 
 #[cfg(test)]

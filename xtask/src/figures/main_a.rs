@@ -107,5 +107,9 @@ pub fn make(out: &Path) -> Result<Produced> {
         },
         "starts": per_start,
     });
-    Ok(Produced { files, results })
+    Ok(Produced {
+        files,
+        results,
+        skipped: None,
+    })
 }

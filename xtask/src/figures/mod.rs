@@ -2,6 +2,7 @@
 
 mod headon;
 mod main_a;
+mod main_c;
 mod scenario;
 mod spiral_landscape;
 mod table1;
@@ -10,10 +11,12 @@ use anyhow::Result;
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 
-/// What one output wrote: its files, and its numbers and parameters for `results.json`.
+/// What one output wrote: its files, and its numbers and parameters for `results.json`, or why
+/// it was skipped (a dataset that cannot be had).
 pub struct Produced {
     pub files: Vec<PathBuf>,
     pub results: Value,
+    pub skipped: Option<String>,
 }
 
 /// One reproducible output: an id for `--only`, the paper item it reproduces, and the function
@@ -47,6 +50,11 @@ pub fn all() -> Vec<Output> {
             title: "Fig. main (a): spiral DS, nominal and filtered rollouts over V",
             make: main_a::make,
         },
+        Output {
+            id: "main-c",
+            title: "Fig. main (c): LPV-DS learned on LASA JShape, rollout V (needs the dataset)",
+            make: main_c::make,
+        },
     ]
 }
 
@@ -62,6 +70,8 @@ mod tests {
         let committed = crate::workspace_root().join("docs").join("paper");
         let dir = std::env::temp_dir().join(format!("dsreach-fresh-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
+        // As in the repository: an output skipped for want of a dataset keeps its recorded entry.
+        std::fs::copy(committed.join("results.json"), dir.join("results.json")).unwrap();
         crate::reproduce_into(&dir, None, false).unwrap();
         for entry in std::fs::read_dir(&dir).unwrap() {
             let file = entry.unwrap().path();

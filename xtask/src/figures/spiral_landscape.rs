@@ -92,6 +92,7 @@ pub fn write(out: &Path, n: usize) -> Result<Produced> {
     Ok(Produced {
         files,
         results: json!({"parameters": parameters, "unsafe_fraction": round9(unsafe_fraction)}),
+        skipped: None,
     })
 }
 

@@ -321,7 +321,11 @@ pub fn make(out: &Path) -> Result<Produced> {
         "sweep": Value::Object(sweep_value),
         "paths": runs.iter().map(|(k, _, t, _)| (k.to_string(), path_json(t, 20))).collect::<Map<String, Value>>(),
     });
-    Ok(Produced { files, results })
+    Ok(Produced {
+        files,
+        results,
+        skipped: None,
+    })
 }
 
 #[cfg(test)]

@@ -35,6 +35,8 @@ fn jacobian_and_posteriors_are_consistent() {
             gamma[0] * (parameters().matrices[0] * e) + gamma[1] * (parameters().matrices[1] * e);
         assert!((ds.velocity(&x) - direct).norm() < 1e-14);
         let j = ds.jacobian(&x);
+        let (v2, j2) = ds.velocity_and_jacobian(&x);
+        assert!((v2 - ds.velocity(&x)).norm() < 1e-15 && (j2 - j).norm() < 1e-12);
         for i in 0..2 {
             let mut d = Vector2::zeros();
             d[i] = 1e-7;

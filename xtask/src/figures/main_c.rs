@@ -1,0 +1,175 @@
+//! Panel (c) of Fig. "main": the LPV-DS learned on LASA JShape, nominal (dashed) and filtered
+//! (solid) rollouts from demonstration starts over the rollout V landscape with {V = 0}, an
+//! obstacle on the demonstrated path (paper, Sec. "LPV-DS"). Needs the LASA dataset; without it
+//! the output is skipped with a message.
+
+use super::scenario::{ball_json, path, path_json, round9, run_json, value_raster, METRICS};
+use super::Produced;
+use crate::learn::demonstrations;
+use crate::plot::{
+    circle, save, Arrangement, Figure, MapPanel, Marker, MarkerKind, Panel, PALETTE,
+};
+use anyhow::Result;
+use closed_loop::{simulate, Metrics, RunSettings};
+use datasets::Source;
+use ds_learn::{fit_lpvds, LpvSettings};
+use ds_models::DynamicalSystem;
+use geometry::Ball;
+use nalgebra::Vector2;
+use plotters::style::BLACK;
+use reach_value::{Grid, Horizon, HorizonRule, RolloutSettings, RolloutValue, ValueFunction};
+use safety_qp::{InfeasiblePolicy, Nominal, StackedFilter, StackedSettings};
+use serde_json::json;
+use std::path::Path;
+
+const GAINS: StackedSettings = StackedSettings {
+    value_gain: 1.0,
+    safety_gain: 1.0,
+    infeasible: InfeasiblePolicy::Priority,
+};
+
+/// The obstacle on the bottom of the J (metres), where the demonstrated paths pass.
+pub fn obstacle() -> Result<Ball<2>> {
+    Ok(Ball::new(Vector2::new(0.009, -0.0195), 0.0025)?)
+}
+
+/// Writes `main_c.{png,svg}`, or skips when the dataset cannot be had.
+pub fn make(out: &Path) -> Result<Produced> {
+    let source = Source::from_env();
+    let (demos, dt, file) = match demonstrations("JShape", &source) {
+        Ok(d) => d,
+        Err(e) => {
+            let reason = format!("LASA JShape unavailable ({e:#}); panel (c) not regenerated");
+            eprintln!("      skipped: {reason}");
+            return Ok(Produced {
+                files: vec![],
+                results: json!({}),
+                skipped: Some(reason),
+            });
+        }
+    };
+    let settings = LpvSettings::default();
+    let fit = fit_lpvds(&demos, Vector2::zeros(), &settings, &mut |_| {})?;
+    let ds = &fit.ds;
+    let ball = obstacle()?;
+    let value_settings = RolloutSettings {
+        horizon: Horizon {
+            rule: HorizonRule::LyapunovLevel,
+            eta: 1e-3,
+        },
+        ..RolloutSettings::default()
+    };
+    let value = RolloutValue::new(ds, ball, value_settings)?;
+    let filter = StackedFilter::new(ds, &value, ball, GAINS)?;
+    let duration = 2.0 * dt * demos[0].positions.len() as f64;
+    let run = RunSettings {
+        step: 0.02,
+        duration,
+        goal_tolerance: 1e-3,
+        stop_at_goal: false,
+        stall_speed: 1e-4,
+    };
+    let (mut lo, mut hi) = (
+        Vector2::repeat(f64::INFINITY),
+        Vector2::repeat(f64::NEG_INFINITY),
+    );
+    for p in demos.iter().flat_map(|d| &d.positions) {
+        lo = lo.inf(p);
+        hi = hi.sup(p);
+    }
+    let pad = 0.15 * (hi - lo).max();
+    let grid = Grid {
+        x_min: lo.x - pad,
+        x_max: hi.x + pad,
+        y_min: lo.y - pad,
+        y_max: hi.y + pad,
+        nx: 61,
+        ny: 61,
+    };
+    let (mut raster, zero) = value_raster(&value, &grid)?;
+    // Saturate the colours at four obstacle radii so the unsafe band shows.
+    raster.scale = 4.0 * ball.radius();
+    let mut lines = Vec::new();
+    let mut markers = vec![Marker {
+        at: (0.0, 0.0),
+        kind: MarkerKind::Cross,
+        colour: BLACK,
+        size: 7,
+    }];
+    let mut per_start = Vec::new();
+    for (k, d) in demos.iter().enumerate().filter(|(k, _)| k % 2 == 0) {
+        let x0 = d.positions[0];
+        let nominal = simulate(ds, &Nominal::new(ds, ball), x0, &run)?;
+        let filtered = simulate(ds, &filter, x0, &run)?;
+        let m = Metrics::of(&filtered, &nominal, &METRICS);
+        let colour = PALETTE[(k / 2) % PALETTE.len()];
+        lines.push(path(&nominal, colour, true, None));
+        lines.push(path(&filtered, colour, false, None));
+        markers.push(Marker {
+            at: (x0.x, x0.y),
+            kind: MarkerKind::Dot,
+            colour,
+            size: 5,
+        });
+        per_start.push(json!({
+            "demonstration": k,
+            "start": [round9(x0.x), round9(x0.y)],
+            "value_at_start": round9(value.evaluate(&x0)?.value),
+            "nominal_min_h": round9(nominal.samples.iter().map(|s| s.safety).fold(f64::INFINITY, f64::min)),
+            "filtered_min_h": round9(m.min_safety),
+            "intervention_rate": round9(m.intervention_rate),
+            "filtered_path": path_json(&filtered, 10),
+        }));
+    }
+    let figure = Figure {
+        size: (720, 760),
+        caption: "(c) LPV-DS learned on LASA JShape: nominal (dashed) and filtered (solid)".into(),
+        panels: vec![Panel::Map(MapPanel {
+            title: format!(
+                "rollout V (K = {}, alpha_L = {:.3} 1/s), {{V = 0}} in black",
+                ds.components(),
+                ds.certificate().decay_rate()
+            ),
+            x: (grid.x_min, grid.x_max),
+            y: (grid.y_min, grid.y_max),
+            background: Some(raster),
+            contour: zero,
+            obstacles: vec![circle((ball.centre().x, ball.centre().y), ball.radius())],
+            lines,
+            markers,
+        })],
+        arrangement: Arrangement::Row,
+    };
+    let files = save(&figure, out, "main_c")?;
+    let c = ds.certificate();
+    let results = json!({
+        "parameters": {
+            "dataset": "LASA JShape (mm converted to m)",
+            "file": Path::new(&file).file_name().map(|f| f.to_string_lossy().to_string()),
+            "learner": {
+                "gmm_max_components": settings.gmm.max_components,
+                "seed": settings.gmm.seed,
+                "stability_margin": settings.stability_margin,
+                "lyapunov_margin": settings.lyapunov_margin,
+                "cluster_stride": settings.cluster_stride,
+            },
+            "components": ds.components(),
+            "decay_rate_alpha_l": round9(c.decay_rate()),
+            "c1": round9(c.c1()),
+            "c2": round9(c.c2()),
+            "obstacle": ball_json(&ball),
+            "value_function": "rollout (DOPRI5, variational equation), Lyapunov-level horizon, eta = 1 mm, h_eta cap",
+            "filter": "stacked CBF-on-V + CBF-on-h",
+            "value_gain_alpha_v": GAINS.value_gain,
+            "safety_gain_alpha_h": GAINS.safety_gain,
+            "run": run_json(&run),
+            "grid": {"x_min": round9(grid.x_min), "x_max": round9(grid.x_max), "y_min": round9(grid.y_min), "y_max": round9(grid.y_max), "nx": grid.nx, "ny": grid.ny},
+        },
+        "starts": per_start,
+    });
+    Ok(Produced {
+        files,
+        results,
+        skipped: None,
+    })
+}
