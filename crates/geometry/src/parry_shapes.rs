@@ -48,6 +48,17 @@ fn from_projection<const N: usize>(
     }
 }
 
+/// The signed distance from a projection: -||x - p|| inside, +||x - p|| outside.
+#[inline]
+fn signed_distance<const N: usize>(x: &SVector<f64, N>, p: &SVector<f64, N>, inside: bool) -> f64 {
+    let dist = (x - p).norm();
+    if inside {
+        -dist
+    } else {
+        dist
+    }
+}
+
 fn to_glam2(x: &Vector2<f64>) -> parry2d_f64::math::Vector {
     (*x).into()
 }
@@ -116,12 +127,7 @@ impl SafetyFunction<2> for ConvexPolygon {
     }
     fn value(&self, x: &Vector2<f64>) -> f64 {
         let proj = self.shape.project_local_point(to_glam2(x), false);
-        let dist = (x - from_glam2(proj.point)).norm();
-        if proj.is_inside {
-            -dist
-        } else {
-            dist
-        }
+        signed_distance(x, &from_glam2(proj.point), proj.is_inside)
     }
 }
 
@@ -180,12 +186,7 @@ impl SafetyFunction<3> for ConvexPolyhedron {
     }
     fn value(&self, x: &Vector3<f64>) -> f64 {
         let proj = self.shape.project_local_point(to_glam3(x), false);
-        let dist = (x - from_glam3(proj.point)).norm();
-        if proj.is_inside {
-            -dist
-        } else {
-            dist
-        }
+        signed_distance(x, &from_glam3(proj.point), proj.is_inside)
     }
 }
 
@@ -393,12 +394,7 @@ impl SafetyFunction<2> for Outline {
     }
     fn value(&self, x: &Vector2<f64>) -> f64 {
         let proj = self.shape.project_local_point(to_glam2(x), false);
-        let dist = (x - from_glam2(proj.point)).norm();
-        if proj.is_inside {
-            -dist
-        } else {
-            dist
-        }
+        signed_distance(x, &from_glam2(proj.point), proj.is_inside)
     }
 }
 
@@ -484,11 +480,6 @@ impl SafetyFunction<3> for OrientedMesh {
     }
     fn value(&self, x: &Vector3<f64>) -> f64 {
         let proj = self.shape.project_local_point(to_glam3(x), false);
-        let dist = (x - from_glam3(proj.point)).norm();
-        if proj.is_inside {
-            -dist
-        } else {
-            dist
-        }
+        signed_distance(x, &from_glam3(proj.point), proj.is_inside)
     }
 }
