@@ -25,7 +25,7 @@ impl Default for GmmSettings {
         Self {
             max_components: 10,
             seed: 1,
-            max_iterations: 150,
+            max_iterations: 80,
             tolerance: 1e-5,
             regularisation: 1e-8,
         }

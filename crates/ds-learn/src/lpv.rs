@@ -63,7 +63,7 @@ impl Default for LpvSettings {
                 max_components: 15,
                 ..GmmSettings::default()
             },
-            features: ClusterFeatures::BestDirectionWeight(&[0.5, 1.0, 1.5, 2.0]),
+            features: ClusterFeatures::BestDirectionWeight(&[0.5, 1.5]),
             lyapunov_margin: 1e-2,
             stability_margin: 0.03,
             stride: 1,
@@ -174,21 +174,35 @@ pub fn fit_lpvds(
             reason: "no direction weight to try",
         });
     }
+    // The candidate clusterings are independent: fit them on scoped threads (one per candidate)
+    // and pick in candidate order, so the result does not depend on scheduling.
+    let fits: Vec<Result<CandidateFit, Error>> = std::thread::scope(|scope| {
+        let handles: Vec<_> = candidates
+            .iter()
+            .map(|&features| {
+                let (xs, vs, x, v, errors, p) = (&xs, &vs, &x, &v, &errors, &p);
+                scope.spawn(move || {
+                    let (gmm, bic) = cluster(xs, vs, features, &settings.gmm)?;
+                    let k = gmm.weights.len();
+                    let ds = regress(gmm, x, v, errors, attractor, p, settings.stability_margin)?;
+                    Ok((ds, bic, k))
+                })
+            })
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| {
+                h.join().unwrap_or(Err(Error::InvalidSetting {
+                    what: "fit thread",
+                    reason: "panicked",
+                }))
+            })
+            .collect()
+    });
     let mut best: Option<(f64, LpvFit)> = None;
-    for features in candidates {
-        let (gmm, bic) = cluster(&xs, &vs, features, &settings.gmm)?;
-        progress(Stage::Clustered {
-            components: gmm.weights.len(),
-        });
-        let ds = regress(
-            gmm,
-            &x,
-            &v,
-            &errors,
-            attractor,
-            &p,
-            settings.stability_margin,
-        )?;
+    for fit in fits {
+        let (ds, bic, k) = fit?;
+        progress(Stage::Clustered { components: k });
         let error = x
             .iter()
             .zip(&v)
@@ -215,6 +229,9 @@ pub fn fit_lpvds(
     });
     Ok(fit)
 }
+
+/// A candidate's model, its BIC scores and K.
+type CandidateFit = (LpvDs<2>, Vec<(usize, f64)>, usize);
 
 /// The A-step for a clustering, and the certification of the result.
 fn regress(
