@@ -25,10 +25,14 @@ fn bench(c: &mut Criterion) {
         ..RolloutSettings::default()
     };
     let v = RolloutValue::new(&ds, ball, settings).unwrap();
+    // States in the model's operating region: the first halves of the J (start to bottom of the
+    // U), where the rollouts are longest, on a 4 x 4 grid across the demonstrated band.
     let xs: Vec<Vector2<f64>> = (0..16)
         .map(|k| {
-            let a = k as f64 * std::f64::consts::TAU / 16.0;
-            Vector2::new(-0.01 + 0.03 * a.cos(), 0.01 + 0.03 * a.sin())
+            Vector2::new(
+                0.018 + 0.003 * (k % 4) as f64,
+                0.024 - 0.012 * (k / 4) as f64,
+            )
         })
         .collect();
     c.bench_function("lpvds_jshape_rollout_v_and_grad", |b| {

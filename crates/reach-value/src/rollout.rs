@@ -51,8 +51,9 @@ impl Default for RolloutSettings {
 /// system x' = f(x), S' = J_f(x) S, S(0) = I (the variational equation, for grad V) with adaptive
 /// Dormand-Prince 5(4). Minima are bracketed on the dense output (`samples_per_step` points per
 /// step) by sign changes of grad h . f and refined on the interpolant with Brent's root finder.
-/// With the h_eta cap (the default) the integration stops when the rollout enters
-/// {V_L <= c1 eta^2}, which gives the same V exactly and is usually much shorter than T(x).
+/// With the h_eta cap (the default) the integration stops as soon as the Lyapunov sublevel set the
+/// rollout has entered provably keeps h above the minimum found (at the latest in the eta-ball),
+/// which gives the same V exactly and is usually much shorter than T(x).
 #[derive(Clone, Debug)]
 pub struct RolloutValue<D, S> {
     ds: D,
@@ -190,13 +191,16 @@ impl<const N: usize, D: DynamicalSystem<N>, S: SafetyFunction<N>> ValueFunction<
             return Ok(tracker.finish(&horizon, self.cap));
         }
         let m = settings.samples_per_step;
-        // With the h_eta cap the integration can stop as soon as the rollout enters the level set
-        // {V_L <= c1 eta^2}: it stays there (V_L decreases), inside the eta-ball, where h >= h_eta,
-        // so nothing later can lower V below the cap. The certified horizon T(x) is only a bound on
-        // that time and can be far longer (alpha_L is conservative for learned DS).
+        // With the h_eta cap the integration can stop early, exactly: from a state y the rollout
+        // stays in {V_L <= V_L(y)} (V_L decreases), inside the ball of radius
+        // r = sqrt(V_L(y) / c1) around x*, where h >= lower_bound_on_ball(x*, r). Once that bound
+        // reaches h_eta or exceeds the best minimum so far (by the tie tolerance), nothing later
+        // can lower V or tie with it. At r = eta this is
+        // the eta-ball itself. The certified horizon T(x) is only a bound on that time and can be
+        // far longer (alpha_L is conservative for learned DS).
         let certificate = ds.certificate();
-        let level = certificate.c1() * settings.horizon.eta * settings.horizon.eta;
         let stop_early = settings.cap == HorizonCap::EtaBall;
+        let cap = self.cap;
         let mut entered = false;
         let tolerances = Tolerances {
             rtol: settings.relative_tolerance,
@@ -233,9 +237,18 @@ impl<const N: usize, D: DynamicalSystem<N>, S: SafetyFunction<N>> ValueFunction<
                 previous = d;
                 theta_prev = theta;
             }
-            if stop_early && certificate.lyapunov(&step.y1.x) <= level {
-                entered = true;
-                return ControlFlow::Break(());
+            if stop_early {
+                let r = (certificate.lyapunov(&step.y1.x).max(0.0) / certificate.c1()).sqrt();
+                let floor = if r <= settings.horizon.eta {
+                    cap
+                } else {
+                    safety.lower_bound_on_ball(ds.attractor(), r)
+                };
+                // Past the tie tolerance, so that a later tie would still be seen.
+                if floor >= cap || floor > tracker.best_value() + settings.tie_tolerance {
+                    entered = true;
+                    return ControlFlow::Break(());
+                }
             }
             ControlFlow::Continue(())
         };

@@ -61,6 +61,11 @@ impl<const N: usize> Tracker<N> {
         }
     }
 
+    /// The lowest candidate value so far (+infinity before the first).
+    pub fn best_value(&self) -> f64 {
+        self.best.as_ref().map_or(f64::INFINITY, |b| b.value)
+    }
+
     /// V, grad V and the minimiser from the best candidate, the horizon and the cap h_eta.
     pub fn finish(self, horizon: &HorizonTime<N>, cap: f64) -> ValueSample<N> {
         let Some(c) = self.best else {
