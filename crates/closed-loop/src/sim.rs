@@ -164,6 +164,22 @@ fn check_positive(what: &'static str, value: f64) -> Result<(), Error> {
     Ok(())
 }
 
+/// The checks every run shares.
+fn check_run<const N: usize>(
+    duration: f64,
+    goal_tolerance: f64,
+    x0: &SVector<f64, N>,
+) -> Result<(), Error> {
+    check_positive("duration", duration)?;
+    check_positive("goal tolerance", goal_tolerance)?;
+    if x0.iter().any(|v| !v.is_finite()) {
+        return Err(Error::NotFinite {
+            what: "initial state",
+        });
+    }
+    Ok(())
+}
+
 fn sample<const N: usize>(time: f64, state: SVector<f64, N>, tick: &FilterOutcome<N>) -> Sample<N> {
     Sample {
         time,
@@ -235,13 +251,7 @@ where
     F: SafetyFilter<N> + ?Sized,
 {
     check_positive("step", settings.step)?;
-    check_positive("duration", settings.duration)?;
-    check_positive("goal tolerance", settings.goal_tolerance)?;
-    if x0.iter().any(|v| !v.is_finite()) {
-        return Err(Error::NotFinite {
-            what: "initial state",
-        });
-    }
+    check_run(settings.duration, settings.goal_tolerance, &x0)?;
     let attractor = *ds.attractor();
     let steps = (settings.duration / settings.step).round() as usize;
     let h = settings.step;
@@ -321,13 +331,7 @@ where
 {
     check_positive("plant step", settings.plant_step)?;
     check_positive("control period", settings.control_period)?;
-    check_positive("duration", settings.duration)?;
-    check_positive("goal tolerance", settings.goal_tolerance)?;
-    if x0.iter().any(|v| !v.is_finite()) {
-        return Err(Error::NotFinite {
-            what: "initial state",
-        });
-    }
+    check_run(settings.duration, settings.goal_tolerance, &x0)?;
     let ratio = settings.control_period / settings.plant_step;
     if (ratio - ratio.round()).abs() > 1e-9 * ratio || ratio.round() < 1.0 {
         return Err(Error::PeriodNotMultiple {
