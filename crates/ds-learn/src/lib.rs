@@ -10,7 +10,35 @@
 //! holds the reproduction metrics (velocity error, arc-length RMSE, DTW, convergence).
 //!
 //! Invariants: no I/O (JSON comes in as text), no clock (callers time the fit), progress through a
-//! callback; SI units.
+//! callback; SI units. Independent candidate fits run on scoped threads, picked in a fixed order.
+//!
+//! # Examples
+//! ```
+//! use ds_learn::{fit_lpvds, LpvSettings, Trajectory};
+//! use ds_models::DynamicalSystem;
+//! use nalgebra::{Matrix2, Vector2};
+//!
+//! // Demonstrations of a clockwise spiral into the origin (what LASA would give, in metres).
+//! let a = Matrix2::new(-1.0, 2.0, -2.0, -1.0);
+//! let demos: Vec<Trajectory> = (0..3)
+//!     .map(|k| {
+//!         let mut x = 0.05 * Vector2::new((k as f64).cos(), (k as f64).sin());
+//!         let (mut positions, mut velocities) = (vec![], vec![]);
+//!         for _ in 0..400 {
+//!             positions.push(x);
+//!             velocities.push(a * x);
+//!             x += 0.01 * (a * x);
+//!         }
+//!         Trajectory { positions, velocities }
+//!     })
+//!     .collect();
+//! let fit = fit_lpvds(&demos, Vector2::zeros(), &LpvSettings::default(), &mut |_| {})?;
+//! // The model is certified, and reproduces the demonstrated velocities closely.
+//! assert!(fit.ds.certificate().decay_rate() > 0.0);
+//! let x = demos[1].positions[50];
+//! assert!((fit.ds.velocity(&x) - a * x).norm() < 0.05 * (a * x).norm());
+//! # Ok::<(), ds_learn::Error>(())
+//! ```
 
 mod error;
 pub mod evaluation;
