@@ -78,14 +78,19 @@ fn reproduce_paper(args: &[String]) -> Result<()> {
         }
     }
     plot::register_fonts()?;
-    reproduce_into(&out, only.as_deref(), true)
+    reproduce_into(&out, only.as_deref(), true, &datasets::Source::from_env())
 }
 
 /// Runs the outputs (all, or the one with id `only`) into `out` and writes `results.json` there,
 /// keeping the entries of outputs not run (or skipped) this time; entries of outputs that no
 /// longer exist are dropped. An output that fails does not stop the
 /// others; the command then fails at the end, after writing what succeeded.
-pub fn reproduce_into(out: &Path, only: Option<&str>, progress: bool) -> Result<()> {
+pub fn reproduce_into(
+    out: &Path,
+    only: Option<&str>,
+    progress: bool,
+    source: &datasets::Source,
+) -> Result<()> {
     let outputs = figures::all();
     if let Some(id) = only {
         if !outputs.iter().any(|o| o.id == id) {
@@ -121,7 +126,7 @@ pub fn reproduce_into(out: &Path, only: Option<&str>, progress: bool) -> Result<
             );
         }
         let start = Instant::now();
-        match (output.make)(out) {
+        match (output.make)(&figures::Context { out, source }) {
             Ok(produced) if produced.skipped.is_some() => {
                 // Keep what an earlier run recorded for it.
                 if progress {

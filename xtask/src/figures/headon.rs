@@ -16,7 +16,6 @@ use safety_qp::{
     StackedFilter, StackedSettings, TailEffect,
 };
 use serde_json::{json, Map, Value};
-use std::path::Path;
 
 /// The star: centre (3, 0), r(phi) = 1 + 0.3 cos(4 (phi - pi/4)), so a notch faces the
 /// incoming flow along the x axis.
@@ -148,7 +147,8 @@ pub fn runs() -> Result<Vec<MethodRuns>> {
 }
 
 /// Writes `headon.{md,json}` and `headon.{png,svg}`.
-pub fn make(out: &Path) -> Result<Produced> {
+pub fn make(ctx: &super::Context<'_>) -> Result<Produced> {
+    let out = ctx.out;
     let star = star()?;
     let (far, surface) = starts(&star);
     let methods = runs()?;

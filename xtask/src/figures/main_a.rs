@@ -17,7 +17,6 @@ use plotters::style::BLACK;
 use reach_value::{ClosedFormSettings, ClosedFormValue, ValueFunction};
 use safety_qp::{InfeasiblePolicy, Nominal, StackedFilter, StackedSettings};
 use serde_json::json;
-use std::path::Path;
 
 const GAINS: StackedSettings = StackedSettings {
     value_gain: 1.0,
@@ -35,7 +34,8 @@ pub fn starts() -> Vec<Vector2<f64>> {
 }
 
 /// Writes `main_a.{png,svg}`.
-pub fn make(out: &Path) -> Result<Produced> {
+pub fn make(ctx: &super::Context<'_>) -> Result<Produced> {
+    let out = ctx.out;
     let ds = spiral()?;
     let ball = obstacle()?;
     let value = ClosedFormValue::new(&ds, ball, ClosedFormSettings::default())?;

@@ -11,7 +11,6 @@ use crate::plot::{
 };
 use anyhow::Result;
 use closed_loop::{simulate, Metrics, RunSettings};
-use datasets::Source;
 use ds_learn::{fit_lpvds, LpvSettings};
 use ds_models::DynamicalSystem;
 use geometry::Ball;
@@ -34,9 +33,9 @@ pub fn obstacle() -> Result<Ball<2>> {
 }
 
 /// Writes `main_c.{png,svg}`, or skips when the dataset cannot be had.
-pub fn make(out: &Path) -> Result<Produced> {
-    let source = Source::from_env();
-    let (demos, dt, file) = match demonstrations("JShape", &source) {
+pub fn make(ctx: &super::Context<'_>) -> Result<Produced> {
+    let out = ctx.out;
+    let (demos, dt, file) = match demonstrations("JShape", ctx.source) {
         Ok(d) => d,
         Err(e) => {
             let reason = format!("LASA JShape unavailable ({e:#}); panel (c) not regenerated");

@@ -19,12 +19,18 @@ pub struct Produced {
     pub skipped: Option<String>,
 }
 
+/// What an output is made with: the folder it writes into and where datasets come from.
+pub struct Context<'a> {
+    pub out: &'a Path,
+    pub source: &'a datasets::Source,
+}
+
 /// One reproducible output: an id for `--only`, the paper item it reproduces, and the function
-/// that writes its files into a directory.
+/// that writes its files.
 pub struct Output {
     pub id: &'static str,
     pub title: &'static str,
-    pub make: fn(&Path) -> Result<Produced>,
+    pub make: fn(&Context<'_>) -> Result<Produced>,
 }
 
 /// Every output of `reproduce-paper`, in order.
@@ -72,7 +78,13 @@ mod tests {
         std::fs::create_dir_all(&dir).unwrap();
         // As in the repository: an output skipped for want of a dataset keeps its recorded entry.
         std::fs::copy(committed.join("results.json"), dir.join("results.json")).unwrap();
-        crate::reproduce_into(&dir, None, false).unwrap();
+        // No network in tests: the dataset comes from DSREACH_DATA_DIR or the cache, or the
+        // LASA panel is skipped.
+        let source = datasets::Source {
+            allow_download: false,
+            ..datasets::Source::from_env()
+        };
+        crate::reproduce_into(&dir, None, false, &source).unwrap();
         for entry in std::fs::read_dir(&dir).unwrap() {
             let file = entry.unwrap().path();
             let name = file.file_name().unwrap();

@@ -30,7 +30,8 @@ pub fn obstacle() -> Result<Ball<2>> {
 }
 
 /// Writes `spiral_landscape.json`, `.png` and `.svg` into `out`.
-pub fn make(out: &Path) -> Result<Produced> {
+pub fn make(ctx: &super::Context<'_>) -> Result<Produced> {
+    let out = ctx.out;
     write(out, 161)
 }
 

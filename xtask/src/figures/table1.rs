@@ -20,7 +20,6 @@ use safety_qp::{
     ModulationSettings, Nominal, TailEffect,
 };
 use serde_json::{json, Map, Value};
-use std::path::Path;
 
 /// alpha_V of CBF-on-V and the default alpha_h of CBF-on-h in Table I (1/s).
 const VALUE_GAIN: f64 = 1.0;
@@ -133,7 +132,8 @@ pub fn runs() -> Result<Runs> {
 }
 
 /// Writes `table1.{md,json}`, `table1_sweep.{md,json}` and `three_filters.{png,svg}`.
-pub fn make(out: &Path) -> Result<Produced> {
+pub fn make(ctx: &super::Context<'_>) -> Result<Produced> {
+    let out = ctx.out;
     let ds = spiral()?;
     let (x0, ball) = grazing(&ds)?;
     let settings = run_settings(DURATION);
