@@ -16,7 +16,7 @@ const USAGE: &str = "\
 usage: cargo xtask <command> [options]
 
 commands:
-  reproduce-paper [--only <id>] [--out <dir>]
+  reproduce-paper [--only <id>] [--out <dir>] [--data-dir <dir>]
       Regenerate the paper's figures and tables (default output: docs/paper/).
       Ids: spiral-landscape, table1, headon, main-a, main-c (main-c needs LASA:
       DSREACH_DATA_DIR, the cache, or a first-use download)
@@ -69,16 +69,20 @@ fn workspace_root() -> PathBuf {
 fn reproduce_paper(args: &[String]) -> Result<()> {
     let mut only: Option<String> = None;
     let mut out = workspace_root().join("docs").join("paper");
+    let mut source = datasets::Source::from_env();
     let mut it = args.iter();
     while let Some(a) = it.next() {
         match a.as_str() {
             "--only" => only = Some(it.next().context("--only needs an id")?.clone()),
             "--out" => out = PathBuf::from(it.next().context("--out needs a directory")?),
+            "--data-dir" => {
+                source = source.with_data_dir(it.next().context("--data-dir needs a folder")?)
+            }
             other => bail!("unknown option `{other}`\n\n{USAGE}"),
         }
     }
     plot::register_fonts()?;
-    reproduce_into(&out, only.as_deref(), true, &datasets::Source::from_env())
+    reproduce_into(&out, only.as_deref(), true, &source)
 }
 
 /// Runs the outputs (all, or the one with id `only`) into `out` and writes `results.json` there,
