@@ -166,16 +166,37 @@ impl<const N: usize> LpvDs<N> {
 }
 
 impl<const N: usize> DynamicalSystem<N> for LpvDs<N> {
+    /// One pass over the components on the stack (up to 32; beyond, two passes); components below
+    /// e^-40 of the largest are skipped.
     fn velocity(&self, x: &SVector<f64, N>) -> SVector<f64, N> {
         let e = x - self.parameters.attractor;
-        let max = self.log_terms_max(x);
-        let mut sum = 0.0;
+        let k = self.components.len();
         let mut v = SVector::<f64, N>::zeros();
-        for c in &self.components {
-            let w =
-                (c.log_weight - 0.5 * (x - c.mean).dot(&(c.precision * (x - c.mean))) - max).exp();
-            sum += w;
-            v += w * (c.matrix * e);
+        let mut sum = 0.0;
+        if k > STACK_COMPONENTS {
+            let max = self.log_terms_max(x);
+            for c in &self.components {
+                let d = x - c.mean;
+                let w = (c.log_weight - 0.5 * d.dot(&(c.precision * d)) - max).exp();
+                sum += w;
+                v += w * (c.matrix * e);
+            }
+            return v / sum;
+        }
+        let mut log = [0.0; STACK_COMPONENTS];
+        let mut max = f64::NEG_INFINITY;
+        for (i, c) in self.components.iter().enumerate() {
+            let d = x - c.mean;
+            log[i] = c.log_weight - 0.5 * d.dot(&(c.precision * d));
+            max = max.max(log[i]);
+        }
+        for (i, c) in self.components.iter().enumerate() {
+            let d = log[i] - max;
+            if d >= -40.0 {
+                let w = d.exp();
+                sum += w;
+                v += w * (c.matrix * e);
+            }
         }
         v / sum
     }
@@ -232,7 +253,10 @@ impl<const N: usize> DynamicalSystem<N> for LpvDs<N> {
         let mut sum = 0.0;
         let mut mean_g = SVector::<f64, N>::zeros();
         for i in 0..k {
-            log[i] = (log[i] - max).exp();
+            // Below e^-40 of the largest a component changes nothing representable in f or J
+            // (K e^-40 < 1e-16 relative): skip its exponential, most of the cost.
+            let d = log[i] - max;
+            log[i] = if d < -40.0 { 0.0 } else { d.exp() };
             sum += log[i];
             mean_g += log[i] * grad[i];
         }
@@ -240,6 +264,9 @@ impl<const N: usize> DynamicalSystem<N> for LpvDs<N> {
         let mut v = SVector::<f64, N>::zeros();
         let mut j = SMatrix::<f64, N, N>::zeros();
         for (i, c) in self.components.iter().enumerate() {
+            if log[i] == 0.0 {
+                continue;
+            }
             let gamma = log[i] / sum;
             let ae = c.matrix * e;
             v += gamma * ae;
