@@ -46,6 +46,7 @@ fn bench(c: &mut Criterion) {
     let loose = RolloutSettings {
         relative_tolerance: 1e-5,
         absolute_tolerance: 1e-8,
+        samples_per_step: 2,
         ..settings
     };
     let vl = RolloutValue::new(&ds, ball, loose).unwrap();
@@ -53,7 +54,14 @@ fn bench(c: &mut Criterion) {
         .iter()
         .map(|x| (vl.evaluate(x).unwrap().value - v.evaluate(x).unwrap().value).abs())
         .fold(0.0, f64::max);
-    println!("rtol 1e-5 vs 1e-8: largest V difference {worst:.2e} m");
+    let worst_gradient = xs
+        .iter()
+        .map(|x| {
+            let (a, b) = (v.evaluate(x).unwrap(), vl.evaluate(x).unwrap());
+            (a.gradient - b.gradient).norm() / a.gradient.norm().max(1e-12)
+        })
+        .fold(0.0, f64::max);
+    println!("rtol 1e-5, 2 samples/step vs the default: V within {worst:.2e} m, grad V within {worst_gradient:.1e} (relative)");
     c.bench_function("lpvds_jshape_rollout_v_and_grad_rtol_1e-5", |b| {
         let mut i = 0;
         b.iter(|| {

@@ -204,6 +204,33 @@ fn rollout_value_on_the_learned_lpvds_matches_an_independent_integration() {
         unsafe_starts > 0 && unsafe_starts < starts.len(),
         "{unsafe_starts}"
     );
+
+    // The control-loop setting of the benchmark (rtol 1e-5, 2 dense samples per step, full error
+    // control) against the tight one on the same states.
+    let fast = RolloutValue::new(
+        &ds,
+        ball,
+        RolloutSettings {
+            relative_tolerance: 1e-5,
+            absolute_tolerance: 1e-8,
+            samples_per_step: 2,
+            ..settings
+        },
+    )
+    .unwrap();
+    let (mut dv, mut dg): (f64, f64) = (0.0, 0.0);
+    for x in &starts {
+        let (a, b) = (v.evaluate(x).unwrap(), fast.evaluate(x).unwrap());
+        dv = dv.max((a.value - b.value).abs());
+        if a.minimiser.kind == b.minimiser.kind && !a.minimiser.tie && a.gradient.norm() > 1e-2 {
+            dg = dg.max((a.gradient - b.gradient).norm() / a.gradient.norm());
+        }
+    }
+    println!("control-loop setting: V within {dv:.1e} m, grad V within {dg:.1e} (relative)");
+    assert!(
+        dv < 2e-7 && dg < 1e-2,
+        "V off by {dv:e} m, grad V by {dg:e}"
+    );
 }
 
 #[test]
