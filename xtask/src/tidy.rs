@@ -28,13 +28,16 @@ const ALLOWED: &[(&str, &[&str])] = &[
     ),
 ];
 
-/// Crates that must do no I/O, read no clock or environment and spawn no thread.
-const PURE: &[&str] = &[
-    "geometry",
-    "ds-models",
-    "reach-value",
-    "safety-qp",
-    "closed-loop",
+/// Crates that must do no I/O, read no clock or environment and spawn no thread, each with the
+/// forbidden APIs it may use all the same (ARCHITECTURE.md, "Invariants").
+const PURE: &[(&str, &[&str])] = &[
+    ("geometry", &[]),
+    ("ds-models", &[]),
+    ("reach-value", &[]),
+    ("safety-qp", &[]),
+    ("closed-loop", &[]),
+    // Scoped threads for independent, deterministically combined candidate fits.
+    ("ds-learn", &["std::thread"]),
 ];
 
 /// API paths a pure crate must not name.
@@ -91,11 +94,11 @@ pub fn check_graph(root: &Path) -> Result<()> {
 
 /// Checks that the pure crates' sources name no I/O, clock, environment or thread API.
 pub fn check_purity(root: &Path) -> Result<()> {
-    for krate in PURE {
+    for (krate, allowed) in PURE {
         let src = root.join("crates").join(krate).join("src");
         for file in rust_files(&src)? {
             let text = std::fs::read_to_string(&file)?;
-            for api in FORBIDDEN {
+            for api in FORBIDDEN.iter().filter(|a| !allowed.contains(a)) {
                 if text.contains(api) {
                     bail!(
                         "{} uses `{api}`: maths crates do no I/O (ARCHITECTURE.md)",
