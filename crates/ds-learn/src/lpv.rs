@@ -161,12 +161,13 @@ pub fn fit_lpvds(
     let subset_errors: Vec<Vector2<f64>> = xs.iter().map(|p| p - attractor).collect();
     let p = lyapunov_from_data(&subset_errors, &vs, settings.lyapunov_margin)?;
     progress(Stage::Lyapunov);
-    let candidates: Vec<ClusterFeatures> = match settings.features {
-        ClusterFeatures::BestDirectionWeight(weights) => weights
-            .iter()
-            .map(|&weight| ClusterFeatures::PositionAndDirection { weight })
-            .collect(),
-        other => vec![other],
+    // Each candidate is a direction weight (None: positions only).
+    let candidates: Vec<Option<f64>> = match settings.features {
+        ClusterFeatures::Position => vec![None],
+        ClusterFeatures::PositionAndDirection { weight } => vec![Some(weight)],
+        ClusterFeatures::BestDirectionWeight(weights) => {
+            weights.iter().copied().map(Some).collect()
+        }
     };
     if candidates.is_empty() {
         return Err(Error::InvalidSetting {
@@ -179,10 +180,10 @@ pub fn fit_lpvds(
     let fits: Vec<Result<CandidateFit, Error>> = std::thread::scope(|scope| {
         let handles: Vec<_> = candidates
             .iter()
-            .map(|&features| {
+            .map(|&direction_weight| {
                 let (xs, vs, x, v, errors, p) = (&xs, &vs, &x, &v, &errors, &p);
                 scope.spawn(move || {
-                    let (gmm, bic) = cluster(xs, vs, features, &settings.gmm)?;
+                    let (gmm, bic) = cluster(xs, vs, direction_weight, &settings.gmm)?;
                     let k = gmm.weights.len();
                     let ds = regress(gmm, x, v, errors, attractor, p, settings.stability_margin)?;
                     Ok((ds, bic, k))
@@ -294,14 +295,12 @@ fn regress(
 fn cluster(
     x: &[Vector2<f64>],
     v: &[Vector2<f64>],
-    features: ClusterFeatures,
+    direction_weight: Option<f64>,
     settings: &GmmSettings,
 ) -> Result<(Gmm<2>, Vec<(usize, f64)>), Error> {
-    match features {
-        ClusterFeatures::Position | ClusterFeatures::BestDirectionWeight(_) => {
-            select_gmm(x, settings)
-        }
-        ClusterFeatures::PositionAndDirection { weight } => {
+    match direction_weight {
+        None => select_gmm(x, settings),
+        Some(weight) => {
             let mean = x.iter().sum::<Vector2<f64>>() / x.len() as f64;
             let std =
                 (x.iter().map(|p| (p - mean).norm_squared()).sum::<f64>() / x.len() as f64).sqrt();
