@@ -1,22 +1,15 @@
 //! Marching squares: the segments of a level set of values on a uniform grid.
 
-/// A uniform grid of values, row-major (index j * nx + i), with node (i, j) at
-/// (x0 + i dx, y0 + j dy).
-pub struct GridValues<'a> {
-    pub x0: f64,
-    pub y0: f64,
-    pub dx: f64,
-    pub dy: f64,
-    pub nx: usize,
-    pub ny: usize,
-    pub values: &'a [f64],
-}
+use reach_value::Grid;
 
-/// The segments [x1, y1, x2, y2] of {value = level}, by linear interpolation along cell edges.
-/// Cells with a NaN corner are skipped; saddle cells are split by the sign of the cell mean.
-pub fn level_set(g: &GridValues<'_>, level: f64) -> Vec<[f64; 4]> {
+/// The segments [x1, y1, x2, y2] of {value = level} of `values` on `g` (row-major, index
+/// j * nx + i, as `reach_value::Landscape`), by linear interpolation along cell edges. Cells with
+/// a NaN corner are skipped; saddle cells are split by the sign of the cell mean.
+pub fn level_set(g: &Grid, values: &[f64], level: f64) -> Vec<[f64; 4]> {
+    let dx = (g.x_max - g.x_min) / (g.nx - 1) as f64;
+    let dy = (g.y_max - g.y_min) / (g.ny - 1) as f64;
     let mut segments = Vec::new();
-    let at = |i: usize, j: usize| g.values[j * g.nx + i] - level;
+    let at = |i: usize, j: usize| values[j * g.nx + i] - level;
     for j in 0..g.ny.saturating_sub(1) {
         for i in 0..g.nx.saturating_sub(1) {
             // Corners counter-clockwise from the lower left.
@@ -40,7 +33,7 @@ pub fn level_set(g: &GridValues<'_>, level: f64) -> Vec<[f64; 4]> {
                     crossings.push((e, (pa.0 + t * (pb.0 - pa.0), pa.1 + t * (pb.1 - pa.1))));
                 }
             }
-            let world = |q: (f64, f64)| (g.x0 + q.0 * g.dx, g.y0 + q.1 * g.dy);
+            let world = |q: (f64, f64)| (g.x_min + q.0 * dx, g.y_min + q.1 * dy);
             let mut push = |a: (f64, f64), b: (f64, f64)| {
                 let (a, b) = (world(a), world(b));
                 segments.push([a.0, a.1, b.0, b.1]);
@@ -81,16 +74,15 @@ mod tests {
                 (x * x + y * y).sqrt() - 1.0
             })
             .collect();
-        let g = GridValues {
-            x0,
-            y0: x0,
-            dx,
-            dy: dx,
+        let g = Grid {
+            x_min: x0,
+            x_max: 2.0,
+            y_min: x0,
+            y_max: 2.0,
             nx: n,
             ny: n,
-            values: &values,
         };
-        let segments = level_set(&g, 0.0);
+        let segments = level_set(&g, &values, 0.0);
         assert!(segments.len() > 40);
         let mut length = 0.0;
         for s in &segments {

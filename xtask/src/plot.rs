@@ -11,6 +11,7 @@ use plotters::element::BitMapElement;
 use plotters::prelude::*;
 use plotters::style::{FontStyle, RGBColor};
 use plotters_svg::SVGBackend;
+use reach_value::Grid;
 use std::path::{Path, PathBuf};
 
 /// Registers the embedded font as plotters' "sans-serif".
@@ -53,14 +54,11 @@ pub const PALETTE: [RGBColor; 6] = [
     RGBColor(86, 180, 233),
 ];
 
-/// Values on a uniform grid, row-major (index j * nx + i), with a colour map.
+/// Values on a uniform grid, row-major (index j * nx + i, as `reach_value::Landscape`), with
+/// the scale of the colour map.
+#[derive(Clone)]
 pub struct Raster {
-    pub x_min: f64,
-    pub x_max: f64,
-    pub y_min: f64,
-    pub y_max: f64,
-    pub nx: usize,
-    pub ny: usize,
+    pub grid: Grid,
     pub values: Vec<f64>,
     /// Colour scale: |value| at which the diverging map saturates.
     pub scale: f64,
@@ -69,16 +67,14 @@ pub struct Raster {
 impl Raster {
     /// Bilinear interpolation of the grid at (x, y) (clamped to the grid).
     fn at(&self, x: f64, y: f64) -> f64 {
-        let fx = ((x - self.x_min) / (self.x_max - self.x_min) * (self.nx - 1) as f64)
-            .clamp(0.0, (self.nx - 1) as f64);
-        let fy = ((y - self.y_min) / (self.y_max - self.y_min) * (self.ny - 1) as f64)
-            .clamp(0.0, (self.ny - 1) as f64);
-        let (i, j) = (
-            (fx as usize).min(self.nx - 2),
-            (fy as usize).min(self.ny - 2),
-        );
+        let g = &self.grid;
+        let fx =
+            ((x - g.x_min) / (g.x_max - g.x_min) * (g.nx - 1) as f64).clamp(0.0, (g.nx - 1) as f64);
+        let fy =
+            ((y - g.y_min) / (g.y_max - g.y_min) * (g.ny - 1) as f64).clamp(0.0, (g.ny - 1) as f64);
+        let (i, j) = ((fx as usize).min(g.nx - 2), (fy as usize).min(g.ny - 2));
         let (tx, ty) = (fx - i as f64, fy - j as f64);
-        let v = |i: usize, j: usize| self.values[j * self.nx + i];
+        let v = |i: usize, j: usize| self.values[j * g.nx + i];
         (1.0 - ty) * ((1.0 - tx) * v(i, j) + tx * v(i + 1, j))
             + ty * ((1.0 - tx) * v(i, j + 1) + tx * v(i + 1, j + 1))
     }

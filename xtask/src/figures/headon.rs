@@ -164,12 +164,13 @@ pub fn make(ctx: &super::Context<'_>) -> Result<Produced> {
         .flat_map(|j| (0..grid.nx).map(move |i| (i, j)))
         .map(|(i, j)| star.value(&grid.node(i, j)).clamp(-1.0, 1.0))
         .collect();
+    // The same background for the three panels: {h = 0} traced once.
+    let (mut background, zero) = raster(&grid, h_values);
+    background.scale = 1.0;
     let mut panels = Vec::new();
     let mut table = Map::new();
     let mut details = Map::new();
     for m in &methods {
-        let (mut background, zero) = raster(&grid, h_values.clone());
-        background.scale = 1.0;
         let mut lines = Vec::new();
         let mut markers = Vec::new();
         let mut equilibria: Vec<(f64, f64)> = Vec::new();
@@ -231,8 +232,8 @@ pub fn make(ctx: &super::Context<'_>) -> Result<Produced> {
             title: format!("{}: {} reached, {} trapped", m.title, m.reached, m.trapped),
             x: (grid.x_min, grid.x_max),
             y: (grid.y_min, grid.y_max),
-            background: Some(background),
-            contour: zero,
+            background: Some(background.clone()),
+            contour: zero.clone(),
             obstacles: vec![],
             lines,
             markers,

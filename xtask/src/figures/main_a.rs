@@ -2,20 +2,17 @@
 //! (solid) rollouts from several starts over the V landscape with {V = 0}.
 
 use super::scenario::{
-    ball_json, path, path_json, round9, run_json, run_settings, spiral, spiral_json,
-    spiral_settings, value_raster, METRICS,
+    attractor_marker, ball_json, compare_rollouts, round9, run_json, run_settings, spiral,
+    spiral_json, spiral_settings, value_raster,
 };
 use super::spiral_landscape::{grid, obstacle};
 use super::Produced;
-use crate::plot::{
-    circle, save, Arrangement, Figure, MapPanel, Marker, MarkerKind, Panel, PALETTE,
-};
+use crate::plot::{circle, save, Arrangement, Figure, MapPanel, Panel, PALETTE};
 use anyhow::Result;
-use closed_loop::{simulate, Metrics};
+use ds_models::DynamicalSystem;
 use nalgebra::Vector2;
-use plotters::style::BLACK;
-use reach_value::{ClosedFormSettings, ClosedFormValue, ValueFunction};
-use safety_qp::{InfeasiblePolicy, Nominal, StackedFilter, StackedSettings};
+use reach_value::{ClosedFormSettings, ClosedFormValue};
+use safety_qp::{InfeasiblePolicy, StackedFilter, StackedSettings};
 use serde_json::json;
 
 const GAINS: StackedSettings = StackedSettings {
@@ -44,41 +41,25 @@ pub fn make(ctx: &super::Context<'_>) -> Result<Produced> {
     let g = grid(121);
     let (raster, zero) = value_raster(&value, &g)?;
     let mut lines = Vec::new();
-    let mut markers = vec![Marker {
-        at: (0.0, 0.0),
-        kind: MarkerKind::Cross,
-        colour: BLACK,
-        size: 7,
-    }];
+    let mut markers = vec![attractor_marker(*ds.attractor())];
     let mut per_start = Vec::new();
     for (k, x0) in starts().iter().enumerate() {
-        let nominal = simulate(&ds, &Nominal::new(&ds, ball), *x0, &settings)?;
-        let filtered = simulate(&ds, &filter, *x0, &settings)?;
-        let m = Metrics::of(&filtered, &nominal, &METRICS);
         let colour = PALETTE[k % PALETTE.len()];
-        lines.push(path(&nominal, colour, true, None));
-        lines.push(path(&filtered, colour, false, None));
-        markers.push(Marker {
-            at: (x0.x, x0.y),
-            kind: MarkerKind::Dot,
+        let (mut numbers, m) = compare_rollouts(
+            &ds,
+            &filter,
+            &value,
+            ball,
+            *x0,
+            &settings,
             colour,
-            size: 5,
-        });
-        let nominal_min_h = nominal
-            .samples
-            .iter()
-            .map(|s| s.safety)
-            .fold(f64::INFINITY, f64::min);
-        per_start.push(json!({
-            "start": [round9(x0.x), round9(x0.y)],
-            "value_at_start": round9(value.evaluate(x0)?.value),
-            "nominal_min_h": round9(nominal_min_h),
-            "filtered_min_h": round9(m.min_safety),
-            "intervention_rate": round9(m.intervention_rate),
-            "total_effort": round9(m.total_effort),
-            "goal_time_s": m.goal_time.map(round9),
-            "filtered_path": path_json(&filtered, 20),
-        }));
+            20,
+            &mut lines,
+            &mut markers,
+        )?;
+        numbers.insert("total_effort".into(), json!(round9(m.total_effort)));
+        numbers.insert("goal_time_s".into(), json!(m.goal_time.map(round9)));
+        per_start.push(numbers);
     }
     let figure = Figure {
         size: (720, 760),

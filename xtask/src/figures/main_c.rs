@@ -3,21 +3,20 @@
 //! obstacle on the demonstrated path (paper, Sec. "LPV-DS"). Needs the LASA dataset; without it
 //! the output is skipped with a message.
 
-use super::scenario::{ball_json, path, path_json, round9, run_json, value_raster, METRICS};
+use super::scenario::{
+    attractor_marker, ball_json, compare_rollouts, round9, run_json, value_raster,
+};
 use super::Produced;
 use crate::learn::demonstrations;
-use crate::plot::{
-    circle, save, Arrangement, Figure, MapPanel, Marker, MarkerKind, Panel, PALETTE,
-};
+use crate::plot::{circle, save, Arrangement, Figure, MapPanel, Panel, PALETTE};
 use anyhow::Result;
-use closed_loop::{simulate, Metrics, RunSettings};
+use closed_loop::RunSettings;
 use ds_learn::{fit_lpvds, LpvSettings};
 use ds_models::DynamicalSystem;
 use geometry::Ball;
 use nalgebra::Vector2;
-use plotters::style::BLACK;
-use reach_value::{Grid, Horizon, HorizonRule, RolloutSettings, RolloutValue, ValueFunction};
-use safety_qp::{InfeasiblePolicy, Nominal, StackedFilter, StackedSettings};
+use reach_value::{Grid, Horizon, HorizonRule, RolloutSettings, RolloutValue};
+use safety_qp::{InfeasiblePolicy, StackedFilter, StackedSettings};
 use serde_json::json;
 use std::path::Path;
 
@@ -89,36 +88,24 @@ pub fn make(ctx: &super::Context<'_>) -> Result<Produced> {
     // Saturate the colours at four obstacle radii so the unsafe band shows.
     raster.scale = 4.0 * ball.radius();
     let mut lines = Vec::new();
-    let mut markers = vec![Marker {
-        at: (0.0, 0.0),
-        kind: MarkerKind::Cross,
-        colour: BLACK,
-        size: 7,
-    }];
+    let mut markers = vec![attractor_marker(*ds.attractor())];
     let mut per_start = Vec::new();
     for (k, d) in demos.iter().enumerate().filter(|(k, _)| k % 2 == 0) {
-        let x0 = d.positions[0];
-        let nominal = simulate(ds, &Nominal::new(ds, ball), x0, &run)?;
-        let filtered = simulate(ds, &filter, x0, &run)?;
-        let m = Metrics::of(&filtered, &nominal, &METRICS);
         let colour = PALETTE[(k / 2) % PALETTE.len()];
-        lines.push(path(&nominal, colour, true, None));
-        lines.push(path(&filtered, colour, false, None));
-        markers.push(Marker {
-            at: (x0.x, x0.y),
-            kind: MarkerKind::Dot,
+        let (mut numbers, _) = compare_rollouts(
+            ds,
+            &filter,
+            &value,
+            ball,
+            d.positions[0],
+            &run,
             colour,
-            size: 5,
-        });
-        per_start.push(json!({
-            "demonstration": k,
-            "start": [round9(x0.x), round9(x0.y)],
-            "value_at_start": round9(value.evaluate(&x0)?.value),
-            "nominal_min_h": round9(nominal.samples.iter().map(|s| s.safety).fold(f64::INFINITY, f64::min)),
-            "filtered_min_h": round9(m.min_safety),
-            "intervention_rate": round9(m.intervention_rate),
-            "filtered_path": path_json(&filtered, 10),
-        }));
+            10,
+            &mut lines,
+            &mut markers,
+        )?;
+        numbers.insert("demonstration".into(), json!(k));
+        per_start.push(numbers);
     }
     let figure = Figure {
         size: (720, 760),

@@ -1,15 +1,16 @@
 //! The settings the figures share, and small helpers to turn runs and landscapes into plot data.
 
-use crate::contour::{level_set, GridValues};
-use crate::plot::{Line, Raster};
+use crate::contour::level_set;
+use crate::plot::{Line, Marker, MarkerKind, Raster};
 use anyhow::{anyhow, Result};
-use closed_loop::{MetricSettings, RunSettings, Trace};
+use closed_loop::{simulate, MetricSettings, Metrics, RunSettings, Trace};
 use ds_models::{DynamicalSystem, Flow, SpiralDs, SpiralSettings};
 use geometry::Ball;
 use nalgebra::Vector2;
-use plotters::style::RGBColor;
+use plotters::style::{RGBColor, BLACK};
 use reach_value::{landscape, Grid, ValueFunction};
-use serde_json::{json, Value};
+use safety_qp::{Nominal, SafetyFilter};
+use serde_json::{json, Map, Value};
 
 /// The spiral of the analytical figures: sigma = 0.5 1/s, omega = 2 rad/s, x* = 0.
 pub fn spiral_settings() -> SpiralSettings {
@@ -73,27 +74,11 @@ pub fn value_raster(value: &impl ValueFunction<2>, grid: &Grid) -> Result<(Raste
 
 /// A raster of values on `grid` and its zero contour.
 pub fn raster(grid: &Grid, values: Vec<f64>) -> (Raster, Vec<[f64; 4]>) {
-    let zero = level_set(
-        &GridValues {
-            x0: grid.x_min,
-            y0: grid.y_min,
-            dx: (grid.x_max - grid.x_min) / (grid.nx - 1) as f64,
-            dy: (grid.y_max - grid.y_min) / (grid.ny - 1) as f64,
-            nx: grid.nx,
-            ny: grid.ny,
-            values: &values,
-        },
-        0.0,
-    );
+    let zero = level_set(grid, &values, 0.0);
     let scale = values.iter().fold(0.0f64, |m, v| m.max(v.abs()));
     (
         Raster {
-            x_min: grid.x_min,
-            x_max: grid.x_max,
-            y_min: grid.y_min,
-            y_max: grid.y_max,
-            nx: grid.nx,
-            ny: grid.ny,
+            grid: *grid,
             values,
             scale,
         },
@@ -151,4 +136,60 @@ pub fn run_json(r: &RunSettings) -> Value {
         "stop_at_goal": r.stop_at_goal,
         "stall_speed": r.stall_speed,
     })
+}
+
+/// The attractor's marker of the state-space figures.
+pub fn attractor_marker(at: Vector2<f64>) -> Marker {
+    Marker {
+        at: (at.x, at.y),
+        kind: MarkerKind::Cross,
+        colour: BLACK,
+        size: 7,
+    }
+}
+
+/// The nominal (dashed) and filtered (solid) runs from `x0`, drawn in one colour: their lines and
+/// the start marker are appended, and the per-start numbers (JSON, every `path_stride`-th sample of
+/// the filtered path) and the filtered run's metrics are returned.
+#[allow(clippy::too_many_arguments)]
+pub fn compare_rollouts(
+    ds: &dyn DynamicalSystem<2>,
+    filter: &dyn SafetyFilter<2>,
+    value: &dyn ValueFunction<2>,
+    ball: Ball<2>,
+    x0: Vector2<f64>,
+    run: &RunSettings,
+    colour: RGBColor,
+    path_stride: usize,
+    lines: &mut Vec<Line>,
+    markers: &mut Vec<Marker>,
+) -> Result<(Map<String, Value>, Metrics)> {
+    let nominal = simulate(ds, &Nominal::new(ds, ball), x0, run)?;
+    let filtered = simulate(ds, filter, x0, run)?;
+    let m = Metrics::of(&filtered, &nominal, &METRICS);
+    lines.push(path(&nominal, colour, true, None));
+    lines.push(path(&filtered, colour, false, None));
+    markers.push(Marker {
+        at: (x0.x, x0.y),
+        kind: MarkerKind::Dot,
+        colour,
+        size: 5,
+    });
+    let nominal_min_h = nominal
+        .samples
+        .iter()
+        .map(|s| s.safety)
+        .fold(f64::INFINITY, f64::min);
+    let numbers = json!({
+        "start": [round9(x0.x), round9(x0.y)],
+        "value_at_start": round9(value.evaluate(&x0)?.value),
+        "nominal_min_h": round9(nominal_min_h),
+        "filtered_min_h": round9(m.min_safety),
+        "intervention_rate": round9(m.intervention_rate),
+        "filtered_path": path_json(&filtered, path_stride),
+    });
+    match numbers {
+        Value::Object(map) => Ok((map, m)),
+        _ => Err(anyhow!("per-start numbers are not a JSON object")),
+    }
 }

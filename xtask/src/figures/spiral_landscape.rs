@@ -1,13 +1,14 @@
 //! The spiral DS's reachability value landscape V(x) with its {V = 0} contour (the background of
 //! the paper's Fig. "main" (a) and Fig. "cbf"; Sec. "Spiral DS", Eq. truncated-value).
 
-use super::scenario::{ball_json, round9, spiral, spiral_json, spiral_settings, value_raster};
+use super::scenario::{
+    attractor_marker, ball_json, round9, spiral, spiral_json, spiral_settings, value_raster,
+};
 use super::Produced;
-use crate::plot::{circle, save, Arrangement, Figure, MapPanel, Marker, MarkerKind, Panel};
+use crate::plot::{circle, save, Arrangement, Figure, MapPanel, Panel};
 use anyhow::{Context, Result};
 use geometry::Ball;
 use nalgebra::Vector2;
-use plotters::style::BLACK;
 use reach_value::{ClosedFormSettings, ClosedFormValue, Grid};
 use serde_json::json;
 use std::path::Path;
@@ -79,12 +80,7 @@ pub fn write(out: &Path, n: usize) -> Result<Produced> {
             contour: zero,
             obstacles: vec![circle((ball.centre().x, ball.centre().y), ball.radius())],
             lines: vec![],
-            markers: vec![Marker {
-                at: (0.0, 0.0),
-                kind: MarkerKind::Cross,
-                colour: BLACK,
-                size: 7,
-            }],
+            markers: vec![attractor_marker(spiral_settings().attractor)],
         })],
         arrangement: Arrangement::Row,
     };

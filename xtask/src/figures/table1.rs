@@ -3,8 +3,8 @@
 //! sweep of the CBF-on-h gain and of modulation's tail-effect rule (MATH-NOTES, "Filters").
 
 use super::scenario::{
-    ball_json, grazing, path, path_json, round9, run_json, run_settings, spiral, spiral_json,
-    spiral_settings, value_raster, METRICS,
+    attractor_marker, ball_json, grazing, path, path_json, round9, run_json, run_settings, spiral,
+    spiral_json, spiral_settings, value_raster, METRICS,
 };
 use super::Produced;
 use crate::plot::{
@@ -274,12 +274,7 @@ pub fn make(ctx: &super::Context<'_>) -> Result<Produced> {
                 obstacles: vec![circle((ball.centre().x, ball.centre().y), ball.radius())],
                 lines,
                 markers: vec![
-                    Marker {
-                        at: (0.0, 0.0),
-                        kind: MarkerKind::Cross,
-                        colour: BLACK,
-                        size: 7,
-                    },
+                    attractor_marker(spiral_settings().attractor),
                     Marker {
                         at: (x0.x, x0.y),
                         kind: MarkerKind::Dot,
