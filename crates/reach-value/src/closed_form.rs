@@ -2,8 +2,8 @@
 
 use crate::scan::{bracketed_root, Candidate, Tracker};
 use crate::{
-    check_state, validate_common, Error, Horizon, HorizonCap, MinimiserKind, ValueFunction,
-    ValueSample,
+    check_minimiser_tolerances, check_state, validate_common, Error, Horizon, HorizonCap,
+    MinimiserKind, ValueFunction, ValueSample,
 };
 use ds_models::Flow;
 use geometry::SafetyFunction;
@@ -71,14 +71,8 @@ impl<D, S> ClosedFormValue<D, S> {
                 value: 0.0,
             });
         }
-        let cap = validate_common(
-            &ds,
-            &safety,
-            &settings.horizon,
-            settings.cap,
-            settings.time_tolerance,
-            settings.tie_tolerance,
-        )?;
+        check_minimiser_tolerances(settings.time_tolerance, settings.tie_tolerance)?;
+        let cap = validate_common(&ds, &safety, &settings.horizon, settings.cap)?;
         Ok(Self {
             ds,
             safety,

@@ -136,6 +136,15 @@ pub(crate) fn check_state<const N: usize>(x: &SVector<f64, N>) -> Result<(), Err
     }
 }
 
+/// The tolerances of the minimiser search (the closed-form and rollout values).
+pub(crate) fn check_minimiser_tolerances(
+    time_tolerance: f64,
+    tie_tolerance: f64,
+) -> Result<(), Error> {
+    check_tolerance("time_tolerance", time_tolerance)?;
+    check_tolerance("tie_tolerance", tie_tolerance)
+}
+
 pub(crate) fn check_tolerance(what: &'static str, value: f64) -> Result<(), Error> {
     if !value.is_finite() {
         return Err(Error::NotFinite { what });
@@ -146,18 +155,14 @@ pub(crate) fn check_tolerance(what: &'static str, value: f64) -> Result<(), Erro
     Ok(())
 }
 
-/// Validates what every value function shares and returns the cap h_eta (Assumption 3).
+/// Validates the horizon and Assumption 3, and returns the cap h_eta (+infinity without cap).
 pub(crate) fn validate_common<const N: usize>(
     ds: &impl DynamicalSystem<N>,
     safety: &impl SafetyFunction<N>,
     horizon: &Horizon,
     cap: HorizonCap,
-    time_tolerance: f64,
-    tie_tolerance: f64,
 ) -> Result<f64, Error> {
     horizon.validate()?;
-    check_tolerance("time_tolerance", time_tolerance)?;
-    check_tolerance("tie_tolerance", tie_tolerance)?;
     let clearance = safety.lower_bound_on_ball(ds.attractor(), horizon.eta);
     if clearance.is_nan() || clearance <= 0.0 {
         return Err(Error::AttractorNotClear { clearance });

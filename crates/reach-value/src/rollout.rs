@@ -3,8 +3,8 @@
 use crate::ode::{integrate, DenseStep, Failure, OdeState, Tolerances};
 use crate::scan::{bracketed_root, Candidate, Tracker};
 use crate::{
-    check_state, check_tolerance, validate_common, Error, Horizon, HorizonCap, MinimiserKind,
-    ValueFunction, ValueSample,
+    check_minimiser_tolerances, check_state, check_tolerance, validate_common, Error, Horizon,
+    HorizonCap, MinimiserKind, ValueFunction, ValueSample,
 };
 use ds_models::DynamicalSystem;
 use geometry::SafetyFunction;
@@ -121,14 +121,8 @@ impl<D, S> RolloutValue<D, S> {
                 value: 0.0,
             });
         }
-        let cap = validate_common(
-            &ds,
-            &safety,
-            &settings.horizon,
-            settings.cap,
-            settings.time_tolerance,
-            settings.tie_tolerance,
-        )?;
+        check_minimiser_tolerances(settings.time_tolerance, settings.tie_tolerance)?;
+        let cap = validate_common(&ds, &safety, &settings.horizon, settings.cap)?;
         Ok(Self {
             ds,
             safety,

@@ -82,7 +82,7 @@ impl<D, S> SoftminValue<D, S> {
             });
         }
         check_tolerance("sharpness", settings.sharpness)?;
-        validate_common(&ds, &safety, &settings.horizon, HorizonCap::Off, 1.0, 1.0)?;
+        validate_common(&ds, &safety, &settings.horizon, HorizonCap::Off)?;
         Ok(Self {
             ds,
             safety,
