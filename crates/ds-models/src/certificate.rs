@@ -2,21 +2,67 @@
 
 use crate::{check_finite_matrix, DynamicalSystem, Error};
 use nalgebra::{DMatrix, DVector, SMatrix, SVector};
+use std::sync::Arc;
 
-/// A quadratic Lyapunov certificate V_L(x) = (x - x*)^T P (x - x*) with decay rate alpha_L:
-/// V_L_dot <= -alpha_L V_L and c1 ||x - x*||^2 <= V_L <= c2 ||x - x*||^2 (paper, Eq. stability),
-/// c1 = lambda_min(P), c2 = lambda_max(P).
+/// A Lyapunov function V_L that is not a quadratic form, e.g. the input-convex network of a
+/// Neural ODE (paper, Sec. "Neural ODE"). Implementors promise V_L(x*) = 0, V_L > 0 elsewhere,
+/// and that the sublevel sets {V_L <= l} are star-shaped about x* (true for a convex V_L).
+pub trait LyapunovFunction<const N: usize>: Send + Sync + std::fmt::Debug {
+    /// V_L(x) and grad V_L(x).
+    fn value_and_gradient(&self, x: &SVector<f64, N>) -> (f64, SVector<f64, N>);
+    /// A lower bound (as tight as the implementor can make it) of min V_L on the sphere
+    /// ||x - x*|| = radius. Called once per value-function construction, so it may be slow.
+    fn sphere_minimum(&self, radius: f64) -> f64;
+}
+
+/// The form of V_L.
+#[derive(Clone, Debug)]
+enum Form<const N: usize> {
+    /// (x - x*)^T P (x - x*), with c2 = lambda_max(P).
+    Quadratic {
+        lyapunov_matrix: SMatrix<f64, N, N>,
+        c2: f64,
+    },
+    /// A general V_L (no quadratic upper bound is known).
+    Learned(Arc<dyn LyapunovFunction<N>>),
+}
+
+/// An exponential-stability certificate: a Lyapunov function V_L with decay rate alpha_L,
+/// V_L_dot <= -alpha_L V_L, and c1 ||x - x*||^2 <= V_L (paper, Eq. stability).
 ///
-/// Built by [`StabilityCertificate::new`] (validates P and alpha_L) or
-/// [`StabilityCertificate::for_linear`] (solves the Lyapunov equation). A DS that carries one has
-/// checked that it holds for its own f.
-#[derive(Clone, Copy, Debug, PartialEq)]
+/// Two forms. Quadratic, V_L(x) = (x - x*)^T P (x - x*), with c1 = lambda_min(P) and the upper
+/// bound V_L <= c2 ||x - x*||^2, c2 = lambda_max(P): built by [`StabilityCertificate::new`]
+/// (validates P and alpha_L) or [`StabilityCertificate::for_linear`] (solves the Lyapunov
+/// equation). Learned, a general [`LyapunovFunction`] (the ICNN V_L of a Neural ODE), built by
+/// [`StabilityCertificate::learned`]; it has no c2. A DS that carries a certificate has checked
+/// that it holds for its own f (or holds it by construction).
+#[derive(Clone, Debug)]
 pub struct StabilityCertificate<const N: usize> {
     attractor: SVector<f64, N>,
-    lyapunov_matrix: SMatrix<f64, N, N>,
+    form: Form<N>,
     decay_rate: f64,
     c1: f64,
-    c2: f64,
+}
+
+impl<const N: usize> PartialEq for StabilityCertificate<N> {
+    fn eq(&self, other: &Self) -> bool {
+        let same_form = match (&self.form, &other.form) {
+            (
+                Form::Quadratic {
+                    lyapunov_matrix: a, ..
+                },
+                Form::Quadratic {
+                    lyapunov_matrix: b, ..
+                },
+            ) => a == b,
+            (Form::Learned(a), Form::Learned(b)) => Arc::ptr_eq(a, b),
+            _ => false,
+        };
+        same_form
+            && self.attractor == other.attractor
+            && self.decay_rate == other.decay_rate
+            && self.c1 == other.c1
+    }
 }
 
 /// Relative tolerance of the symmetry check of P.
@@ -71,10 +117,42 @@ impl<const N: usize> StabilityCertificate<N> {
         }
         Ok(Self {
             attractor,
-            lyapunov_matrix: p,
+            form: Form::Quadratic {
+                lyapunov_matrix: p,
+                c2,
+            },
             decay_rate,
             c1,
-            c2,
+        })
+    }
+
+    /// A certificate with a general Lyapunov function (paper, Sec. "Neural ODE": the ICNN V_L).
+    /// `c1 > 0` must satisfy V_L(x) >= c1 ||x - x*||^2 everywhere (for the construction
+    /// V_L = sigma(g(x) - g(x*)) + eps ||x - x*||^2 it is eps). This validates the numbers; the DS
+    /// that carries it guarantees the decrease condition.
+    pub fn learned(
+        attractor: SVector<f64, N>,
+        function: Arc<dyn LyapunovFunction<N>>,
+        decay_rate: f64,
+        c1: f64,
+    ) -> Result<Self, Error> {
+        check_finite_matrix("attractor", &attractor)?;
+        for (what, value) in [
+            ("decay rate alpha_L", decay_rate),
+            ("quadratic bound c1", c1),
+        ] {
+            if !value.is_finite() {
+                return Err(Error::NotFinite { what });
+            }
+            if value <= 0.0 {
+                return Err(Error::NotPositive { what, value });
+            }
+        }
+        Ok(Self {
+            attractor,
+            form: Form::Learned(function),
+            decay_rate,
+            c1,
         })
     }
 
@@ -133,11 +211,19 @@ impl<const N: usize> StabilityCertificate<N> {
 
     /// Checks the certificate against a linear DS x_dot = A (x - x*): the matrix
     /// A^T P + P A + alpha_L P must be negative semi-definite (to a relative 1e-9).
+    /// A learned certificate is checked with [`StabilityCertificate::check_samples`] instead and
+    /// fails here with [`Error::NotQuadratic`].
     pub fn check_linear(&self, a: &SMatrix<f64, N, N>) -> Result<(), Error> {
-        let p = &self.lyapunov_matrix;
+        let Form::Quadratic {
+            lyapunov_matrix: p,
+            c2,
+        } = &self.form
+        else {
+            return Err(Error::NotQuadratic);
+        };
         let m = a.transpose() * p + p * a + self.decay_rate * p;
         let worst = symmetric_eigenvalues(&(0.5 * (m + m.transpose()))).max();
-        if worst > 1e-9 * self.c2 * (1.0 + a.amax()) {
+        if worst > 1e-9 * c2 * (1.0 + a.amax()) {
             return Err(Error::CertificateViolated { worst });
         }
         Ok(())
@@ -153,8 +239,8 @@ impl<const N: usize> StabilityCertificate<N> {
         let mut worst = f64::NEG_INFINITY;
         for x in states {
             let f = ds.velocity(x);
-            let g = self.lyapunov_gradient(x);
-            let excess = g.dot(&f) + self.decay_rate * self.lyapunov(x);
+            let (v, g) = self.lyapunov_and_gradient(x);
+            let excess = g.dot(&f) + self.decay_rate * v;
             if !excess.is_finite() {
                 return Err(Error::NotFinite {
                     what: "velocity at a checked state",
@@ -170,17 +256,51 @@ impl<const N: usize> StabilityCertificate<N> {
         Ok(())
     }
 
-    /// V_L(x) = (x - x*)^T P (x - x*).
+    /// V_L(x); (x - x*)^T P (x - x*) for the quadratic form.
     #[inline]
     pub fn lyapunov(&self, x: &SVector<f64, N>) -> f64 {
-        let e = x - self.attractor;
-        e.dot(&(self.lyapunov_matrix * e))
+        match &self.form {
+            Form::Quadratic {
+                lyapunov_matrix, ..
+            } => {
+                let e = x - self.attractor;
+                e.dot(&(lyapunov_matrix * e))
+            }
+            Form::Learned(function) => function.value_and_gradient(x).0,
+        }
     }
 
-    /// grad V_L(x) = 2 P (x - x*).
+    /// grad V_L(x); 2 P (x - x*) for the quadratic form.
     #[inline]
     pub fn lyapunov_gradient(&self, x: &SVector<f64, N>) -> SVector<f64, N> {
-        2.0 * (self.lyapunov_matrix * (x - self.attractor))
+        self.lyapunov_and_gradient(x).1
+    }
+
+    /// V_L(x) and grad V_L(x) in one pass.
+    #[inline]
+    pub fn lyapunov_and_gradient(&self, x: &SVector<f64, N>) -> (f64, SVector<f64, N>) {
+        match &self.form {
+            Form::Quadratic {
+                lyapunov_matrix, ..
+            } => {
+                let pe = lyapunov_matrix * (x - self.attractor);
+                ((x - self.attractor).dot(&pe), 2.0 * pe)
+            }
+            Form::Learned(function) => function.value_and_gradient(x),
+        }
+    }
+
+    /// The level l of the terminal sublevel set {V_L <= l}, which lies inside the ball
+    /// ||x - x*|| <= eta (Assumption 2 and MATH-NOTES "Horizon"): c1 eta^2 for the quadratic form,
+    /// and for a learned V_L the minimum of V_L on the eta-sphere (a sublevel set of a V_L that
+    /// is star-shaped about x* and below that minimum cannot reach the sphere), never below
+    /// c1 eta^2. May be slow for a learned V_L: call it once per value function.
+    pub fn terminal_level(&self, eta: f64) -> f64 {
+        let quadratic = self.c1 * eta * eta;
+        match &self.form {
+            Form::Quadratic { .. } => quadratic,
+            Form::Learned(function) => function.sphere_minimum(eta).max(quadratic),
+        }
     }
 
     /// x*, the centre of V_L.
@@ -188,9 +308,14 @@ impl<const N: usize> StabilityCertificate<N> {
         &self.attractor
     }
 
-    /// P.
-    pub fn lyapunov_matrix(&self) -> &SMatrix<f64, N, N> {
-        &self.lyapunov_matrix
+    /// P, for the quadratic form; `None` for a learned V_L.
+    pub fn lyapunov_matrix(&self) -> Option<&SMatrix<f64, N, N>> {
+        match &self.form {
+            Form::Quadratic {
+                lyapunov_matrix, ..
+            } => Some(lyapunov_matrix),
+            Form::Learned(_) => None,
+        }
     }
 
     /// alpha_L, the certified decay rate of V_L (1/s): V_L_dot <= -alpha_L V_L.
@@ -198,14 +323,18 @@ impl<const N: usize> StabilityCertificate<N> {
         self.decay_rate
     }
 
-    /// c1 = lambda_min(P).
+    /// c1 with V_L >= c1 ||x - x*||^2: lambda_min(P) for the quadratic form.
     pub fn c1(&self) -> f64 {
         self.c1
     }
 
-    /// c2 = lambda_max(P).
-    pub fn c2(&self) -> f64 {
-        self.c2
+    /// c2 = lambda_max(P) with V_L <= c2 ||x - x*||^2, for the quadratic form; `None` for a learned
+    /// V_L (so the paper's Eq. (tfin), which needs c2, is unavailable for it).
+    pub fn c2(&self) -> Option<f64> {
+        match &self.form {
+            Form::Quadratic { c2, .. } => Some(*c2),
+            Form::Learned(_) => None,
+        }
     }
 }
 

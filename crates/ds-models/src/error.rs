@@ -66,6 +66,9 @@ pub enum Error {
         /// Number of matrices.
         matrices: usize,
     },
+    /// A check that needs the quadratic form V_L = (x - x*)^T P (x - x*) was given a learned V_L.
+    #[error("this needs a quadratic Lyapunov function, the certificate has a learned one")]
+    NotQuadratic,
     /// The Lyapunov equation A^T P + P A = -Q has no unique solution.
     #[error("the Lyapunov equation A^T P + P A = -Q is singular for this A")]
     SingularLyapunovEquation,

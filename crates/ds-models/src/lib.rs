@@ -35,7 +35,7 @@ mod linear;
 mod lpv;
 mod spiral;
 
-pub use certificate::StabilityCertificate;
+pub use certificate::{LyapunovFunction, StabilityCertificate};
 pub use error::Error;
 pub use linear::{matrix_exponential, LinearDs};
 pub use lpv::{LpvDs, LpvDsParameters};

@@ -6,7 +6,7 @@ use nalgebra::{SMatrix, SVector};
 
 /// x_dot = A (x - x*) with A Hurwitz (symmetric or not), flow
 /// phi_tau(x) = x* + e^{A tau} (x - x*) (paper, Sec. "Linear DS").
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct LinearDs<const N: usize> {
     a: SMatrix<f64, N, N>,
     attractor: SVector<f64, N>,

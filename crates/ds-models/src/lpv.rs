@@ -115,16 +115,19 @@ impl<const N: usize> LpvDs<N> {
         }
         let p = parameters.lyapunov_matrix;
         // The certificate: M_k = -(A_k^T P + P A_k) must be positive definite for every k.
-        let probe = StabilityCertificate::new(parameters.attractor, p, 1.0)?;
+        // Validates P (finite, symmetric, positive definite) before it is used.
+        StabilityCertificate::new(parameters.attractor, p, 1.0)?;
+        let p_sym = 0.5 * (p + p.transpose());
+        let c2 = symmetric_eigenvalues(&p_sym).max();
         let mut min_m = f64::INFINITY;
         for a in &parameters.matrices {
-            let m = -(a.transpose() * probe.lyapunov_matrix() + probe.lyapunov_matrix() * a);
+            let m = -(a.transpose() * p_sym + p_sym * a);
             min_m = min_m.min(symmetric_eigenvalues(&(0.5 * (m + m.transpose()))).min());
         }
         if min_m <= 0.0 {
             return Err(Error::CertificateViolated { worst: -min_m });
         }
-        let certificate = StabilityCertificate::new(parameters.attractor, p, min_m / probe.c2())?;
+        let certificate = StabilityCertificate::new(parameters.attractor, p, min_m / c2)?;
         Ok(Self {
             parameters,
             components,

@@ -17,7 +17,7 @@ pub struct SpiralSettings {
 /// The spiral x_dot = A (x - x*), A = [[-sigma, omega], [-omega, -sigma]], with the closed-form flow
 /// phi_tau(x) = x* + e^{-sigma tau} R(-omega tau) (x - x*) (paper, Sec. "Spiral DS"; R the
 /// counter-clockwise rotation). Its certificate is P = I, alpha_L = 2 sigma, c1 = c2 = 1.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct SpiralDs {
     settings: SpiralSettings,
     a: Matrix2<f64>,

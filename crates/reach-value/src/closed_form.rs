@@ -2,8 +2,8 @@
 
 use crate::scan::{bracketed_root, Candidate, Tracker};
 use crate::{
-    check_minimiser_tolerances, check_state, validate_common, Error, Horizon, HorizonCap,
-    MinimiserKind, ValueFunction, ValueSample,
+    check_minimiser_tolerances, check_state, validate_common, BoundHorizon, Error, Horizon,
+    HorizonCap, MinimiserKind, ValueFunction, ValueSample,
 };
 use ds_models::Flow;
 use geometry::SafetyFunction;
@@ -50,6 +50,7 @@ pub struct ClosedFormValue<D, S> {
     ds: D,
     safety: S,
     settings: ClosedFormSettings,
+    bound: BoundHorizon,
     cap: f64,
 }
 
@@ -72,11 +73,12 @@ impl<D, S> ClosedFormValue<D, S> {
             });
         }
         check_minimiser_tolerances(settings.time_tolerance, settings.tie_tolerance)?;
-        let cap = validate_common(&ds, &safety, &settings.horizon, settings.cap)?;
+        let (bound, cap) = validate_common(&ds, &safety, &settings.horizon, settings.cap)?;
         Ok(Self {
             ds,
             safety,
             settings,
+            bound,
             cap,
         })
     }
@@ -106,7 +108,7 @@ impl<const N: usize, D: Flow<N>, S: SafetyFunction<N>> ValueFunction<N> for Clos
     fn evaluate(&self, x: &SVector<f64, N>) -> Result<ValueSample<N>, Error> {
         check_state(x)?;
         let (ds, safety) = (&self.ds, &self.safety);
-        let horizon = self.settings.horizon.time(ds.certificate(), x);
+        let horizon = self.bound.time(ds.certificate(), x);
         let t_end = horizon.time;
         let mut tracker = Tracker::new(self.settings.tie_tolerance);
         let candidate = |time: f64, y: &SVector<f64, N>, kind: MinimiserKind| {

@@ -24,6 +24,9 @@ pub enum Error {
         /// The lower bound found for min h over the eta-ball.
         clearance: f64,
     },
+    /// The paper's horizon rule (Eq. tfin) needs the quadratic bound c2, which a learned V_L lacks.
+    #[error("the paper's horizon rule needs a quadratic Lyapunov function; use the Lyapunov-level rule with a learned V_L")]
+    HorizonNeedsQuadratic,
     /// The adaptive integrator could not reach the horizon.
     #[error("rollout integration failed at t = {time} s: {reason}")]
     IntegrationFailed {

@@ -8,12 +8,15 @@ use nalgebra::SVector;
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub enum HorizonRule {
     /// The time-consistent Lyapunov-level horizon of MATH-NOTES ("Horizon"):
-    /// T(x) = max(0, (1/alpha_L) ln(V_L(x) / (c1 eta^2))). It equals Eq. (tfin) when P = I, is never
+    /// T(x) = max(0, (1/alpha_L) ln(V_L(x) / l)) with l = c1 eta^2 for a quadratic V_L and
+    /// l = min of V_L on the eta-sphere for a learned one (issue "Neural ODE"; see
+    /// `StabilityCertificate::terminal_level`). It equals Eq. (tfin) when P = I, is never
     /// longer, still guarantees ||phi_t(x) - x*|| <= eta for t >= T(x), and T(phi_t x) <= T(x) - t,
     /// so V is non-decreasing along the nominal flow. The default.
     #[default]
     LyapunovLevel,
     /// The paper's Eq. (tfin): T(x) = (2/alpha_L) ln(sqrt(c2/c1) ||x - x*|| / eta), clamped at 0.
+    /// Needs a quadratic V_L (c2).
     /// With P != I it is not time-consistent (V can drift along a nominally safe trajectory).
     PaperTfin,
 }
@@ -77,7 +80,54 @@ impl Horizon {
         Ok(())
     }
 
-    /// T(x) and grad T(x) for the certificate of the DS.
+    /// Binds the horizon to a certificate: computes, once, what T(x) needs that does not depend
+    /// on x (the terminal level l of MATH-NOTES "Horizon"; for a learned V_L the minimum of V_L on
+    /// the eta-sphere, which may take a few milliseconds). The paper's rule needs c2 and is
+    /// refused for a learned V_L with [`Error::HorizonNeedsQuadratic`].
+    pub fn bind<const N: usize>(
+        &self,
+        certificate: &StabilityCertificate<N>,
+    ) -> Result<BoundHorizon, Error> {
+        self.validate()?;
+        let condition = match (self.rule, certificate.c2()) {
+            (HorizonRule::PaperTfin, None) => return Err(Error::HorizonNeedsQuadratic),
+            (_, c2) => c2.map_or(f64::NAN, |c2| (c2 / certificate.c1()).sqrt()),
+        };
+        let level = certificate.terminal_level(self.eta);
+        if !(level.is_finite() && level > 0.0) {
+            return Err(Error::NotPositive {
+                what: "terminal Lyapunov level",
+                value: level,
+            });
+        }
+        Ok(BoundHorizon {
+            horizon: *self,
+            level,
+            condition,
+        })
+    }
+}
+
+/// A [`Horizon`] bound to one certificate by [`Horizon::bind`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BoundHorizon {
+    horizon: Horizon,
+    level: f64,
+    condition: f64,
+}
+
+impl BoundHorizon {
+    /// The horizon settings.
+    pub fn horizon(&self) -> &Horizon {
+        &self.horizon
+    }
+
+    /// The terminal level l: {V_L <= l} lies in the eta-ball.
+    pub fn terminal_level(&self) -> f64 {
+        self.level
+    }
+
+    /// T(x) and grad T(x) for the certificate this horizon was bound to.
     #[inline]
     pub fn time<const N: usize>(
         &self,
@@ -89,22 +139,21 @@ impl Horizon {
             time: 0.0,
             gradient: SVector::zeros(),
         };
-        match self.rule {
+        match self.horizon.rule {
             HorizonRule::LyapunovLevel => {
-                let v = certificate.lyapunov(x);
-                let level = certificate.c1() * self.eta * self.eta;
-                if v <= level {
+                let (v, g) = certificate.lyapunov_and_gradient(x);
+                if v <= self.level {
                     return zero;
                 }
                 HorizonTime {
-                    time: (v / level).ln() / alpha,
-                    gradient: certificate.lyapunov_gradient(x) / (alpha * v),
+                    time: (v / self.level).ln() / alpha,
+                    gradient: g / (alpha * v),
                 }
             }
             HorizonRule::PaperTfin => {
                 let e = x - certificate.attractor();
                 let r2 = e.norm_squared();
-                let ratio = (certificate.c2() / certificate.c1()).sqrt() * r2.sqrt() / self.eta;
+                let ratio = self.condition * r2.sqrt() / self.horizon.eta;
                 if ratio <= 1.0 {
                     return zero;
                 }

@@ -56,7 +56,7 @@ mod softmin;
 
 pub use closed_form::{ClosedFormSettings, ClosedFormValue};
 pub use error::Error;
-pub use horizon::{Horizon, HorizonCap, HorizonRule, HorizonTime};
+pub use horizon::{BoundHorizon, Horizon, HorizonCap, HorizonRule, HorizonTime};
 #[cfg(feature = "landscape")]
 pub use landscape::{landscape, Grid, Landscape};
 pub use rollout::{RolloutSettings, RolloutValue};
@@ -161,14 +161,15 @@ pub(crate) fn validate_common<const N: usize>(
     safety: &impl SafetyFunction<N>,
     horizon: &Horizon,
     cap: HorizonCap,
-) -> Result<f64, Error> {
-    horizon.validate()?;
+) -> Result<(BoundHorizon, f64), Error> {
+    let bound = horizon.bind(ds.certificate())?;
     let clearance = safety.lower_bound_on_ball(ds.attractor(), horizon.eta);
     if clearance.is_nan() || clearance <= 0.0 {
         return Err(Error::AttractorNotClear { clearance });
     }
-    Ok(match cap {
+    let cap = match cap {
         HorizonCap::EtaBall => clearance,
         HorizonCap::Off => f64::INFINITY,
-    })
+    };
+    Ok((bound, cap))
 }

@@ -3,8 +3,8 @@
 use crate::ode::{integrate, DenseStep, Failure, OdeState, Tolerances};
 use crate::scan::{bracketed_root, Candidate, Tracker};
 use crate::{
-    check_minimiser_tolerances, check_state, check_tolerance, validate_common, Error, Horizon,
-    HorizonCap, MinimiserKind, ValueFunction, ValueSample,
+    check_minimiser_tolerances, check_state, check_tolerance, validate_common, BoundHorizon, Error,
+    Horizon, HorizonCap, MinimiserKind, ValueFunction, ValueSample,
 };
 use ds_models::DynamicalSystem;
 use geometry::SafetyFunction;
@@ -59,6 +59,7 @@ pub struct RolloutValue<D, S> {
     ds: D,
     safety: S,
     settings: RolloutSettings,
+    bound: BoundHorizon,
     cap: f64,
 }
 
@@ -122,11 +123,12 @@ impl<D, S> RolloutValue<D, S> {
             });
         }
         check_minimiser_tolerances(settings.time_tolerance, settings.tie_tolerance)?;
-        let cap = validate_common(&ds, &safety, &settings.horizon, settings.cap)?;
+        let (bound, cap) = validate_common(&ds, &safety, &settings.horizon, settings.cap)?;
         Ok(Self {
             ds,
             safety,
             settings,
+            bound,
             cap,
         })
     }
@@ -158,7 +160,7 @@ impl<const N: usize, D: DynamicalSystem<N>, S: SafetyFunction<N>> ValueFunction<
     fn evaluate(&self, x: &SVector<f64, N>) -> Result<ValueSample<N>, Error> {
         check_state(x)?;
         let (ds, safety, settings) = (&self.ds, &self.safety, &self.settings);
-        let horizon = settings.horizon.time(ds.certificate(), x);
+        let horizon = self.bound.time(ds.certificate(), x);
         let t_end = horizon.time;
         let mut tracker = Tracker::new(settings.tie_tolerance);
         let candidate = |time: f64, y: &Augmented<N>, kind: MinimiserKind| {

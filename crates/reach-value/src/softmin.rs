@@ -2,8 +2,8 @@
 //! rollout minimum over sampled times.
 
 use crate::{
-    check_state, check_tolerance, validate_common, Error, Horizon, HorizonCap, Minimiser,
-    MinimiserKind, ValueFunction, ValueSample,
+    check_state, check_tolerance, validate_common, BoundHorizon, Error, Horizon, HorizonCap,
+    Minimiser, MinimiserKind, ValueFunction, ValueSample,
 };
 use ds_models::Flow;
 use geometry::SafetyFunction;
@@ -66,6 +66,7 @@ pub struct SoftminValue<D, S> {
     ds: D,
     safety: S,
     settings: SoftminSettings,
+    bound: BoundHorizon,
 }
 
 impl<D, S> SoftminValue<D, S> {
@@ -82,11 +83,12 @@ impl<D, S> SoftminValue<D, S> {
             });
         }
         check_tolerance("sharpness", settings.sharpness)?;
-        validate_common(&ds, &safety, &settings.horizon, HorizonCap::Off)?;
+        let (bound, _) = validate_common(&ds, &safety, &settings.horizon, HorizonCap::Off)?;
         Ok(Self {
             ds,
             safety,
             settings,
+            bound,
         })
     }
 
@@ -102,7 +104,7 @@ impl<const N: usize, D: Flow<N>, S: SafetyFunction<N>> ValueFunction<N> for Soft
         let (ds, safety) = (&self.ds, &self.safety);
         let n = self.settings.samples;
         let beta = self.settings.sharpness;
-        let horizon = self.settings.horizon.time(ds.certificate(), x);
+        let horizon = self.bound.time(ds.certificate(), x);
         let dt = horizon.time / (n - 1) as f64;
         // Pass 1: the minimum, for the log-sum-exp shift. Pass 2: weights and gradient.
         let mut min = f64::INFINITY;

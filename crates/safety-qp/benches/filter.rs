@@ -31,11 +31,11 @@ fn bench(c: &mut Criterion) {
     })
     .unwrap();
     let ball = Ball::new(Vector2::new(0.0, -1.0), 0.3).unwrap();
-    let value = ClosedFormValue::new(ds, ball, ClosedFormSettings::default()).unwrap();
+    let value = ClosedFormValue::new(ds.clone(), ball, ClosedFormSettings::default()).unwrap();
     let xs = states();
     let mut g = c.benchmark_group("filter_tick");
     let stacked = StackedFilter::new(
-        ds,
+        ds.clone(),
         &value,
         ball,
         StackedSettings {
@@ -58,7 +58,7 @@ fn bench(c: &mut Criterion) {
         slack_weight: 10.0,
         infeasible: InfeasiblePolicy::Priority,
     };
-    let lyap = LyapunovSlackFilter::new(ds, &value, ball, lyap_settings).unwrap();
+    let lyap = LyapunovSlackFilter::new(ds.clone(), &value, ball, lyap_settings).unwrap();
     g.bench_function("lyapunov_slack_exact", |b| {
         let mut i = 0;
         b.iter(|| {
@@ -68,7 +68,7 @@ fn bench(c: &mut Criterion) {
     });
     // The same tick with the QP through Clarabel (V evaluated the same way).
     let mut clarabel = ClarabelQp::<2>::new(3, Some(10.0)).unwrap();
-    let cert = *ds.certificate();
+    let cert = ds.certificate().clone();
     g.bench_function("lyapunov_slack_clarabel", |b| {
         let mut i = 0;
         b.iter(|| {
@@ -92,7 +92,7 @@ fn bench(c: &mut Criterion) {
         })
     });
     let circle = ModulationFilter::new(
-        ds,
+        ds.clone(),
         vec![ball],
         ModulationSettings {
             tail_effect: TailEffect::Removed,
@@ -117,7 +117,7 @@ fn bench(c: &mut Criterion) {
     )
     .unwrap();
     let star = ModulationFilter::new(
-        ds,
+        ds.clone(),
         vec![star],
         ModulationSettings {
             tail_effect: TailEffect::Removed,

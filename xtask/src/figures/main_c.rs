@@ -142,7 +142,7 @@ pub fn make(ctx: &super::Context<'_>) -> Result<Produced> {
             "components": ds.components(),
             "decay_rate_alpha_l": round9(c.decay_rate()),
             "c1": round9(c.c1()),
-            "c2": round9(c.c2()),
+            "c2": c.c2().map(round9),
             "obstacle": ball_json(&ball),
             "value_function": "rollout (DOPRI5, variational equation), Lyapunov-level horizon, eta = 1 mm, h_eta cap",
             "filter": "stacked CBF-on-V + CBF-on-h",

@@ -109,7 +109,7 @@ fn a_failing_filter_ends_the_run_and_keeps_the_trace() {
     let trace = simulate(
         &ds,
         &Scripted {
-            ds,
+            ds: ds.clone(),
             fail_beyond: 1.0,
         },
         Vector2::new(2.0, 0.0),
@@ -129,7 +129,7 @@ fn metrics_match_hand_computation() {
     let run = simulate(
         &ds,
         &Scripted {
-            ds,
+            ds: ds.clone(),
             fail_beyond: 0.0,
         },
         Vector2::new(2.0, 0.0),

@@ -113,7 +113,9 @@ fn lpvds_on_jshape_is_certified_converges_and_is_deterministic() {
         .map(|_| Vector2::new(rng.uniform() * 0.2 - 0.1, rng.uniform() * 0.2 - 0.1))
         .collect();
     c.check_samples(ds, &states).unwrap();
-    let p = c.lyapunov_matrix();
+    let p = c
+        .lyapunov_matrix()
+        .expect("LPV-DS certificates are quadratic");
     for a in &ds.parameters().matrices {
         let m = -(a.transpose() * p + p * a);
         assert!(m.symmetric_eigenvalues().min() > 0.0);

@@ -45,16 +45,16 @@ fn lyapunov_equation_and_tight_rate() {
     let a = Matrix2::new(-1.0, 3.0, 0.0, -2.0);
     let ds = non_normal();
     let c = ds.certificate();
-    let p = c.lyapunov_matrix();
+    let p = c.lyapunov_matrix().expect("quadratic");
     assert!((a.transpose() * p + p * a + Matrix2::identity()).norm() < 1e-12);
-    assert!(c.c1() > 0.0 && c.c1() <= c.c2());
+    assert!(c.c1() > 0.0 && Some(c.c1()) <= c.c2());
     // The rate is the tightest for this P: a 1% larger one is rejected.
     let tighter = StabilityCertificate::new(*c.attractor(), *p, c.decay_rate() * 1.01).unwrap();
     assert!(matches!(
         LinearDs::with_certificate(a, *ds.attractor(), tighter),
         Err(Error::CertificateViolated { .. })
     ));
-    assert!(LinearDs::with_certificate(a, *ds.attractor(), *c).is_ok());
+    assert!(LinearDs::with_certificate(a, *ds.attractor(), c.clone()).is_ok());
 }
 
 #[test]
@@ -118,7 +118,7 @@ proptest! {
             prop_assert!(c.lyapunov(&ds.flow(&x, tau)) <= bound * (1.0 + 1e-10) + 1e-14);
             let e = x - ds.attractor();
             prop_assert!(c.c1() * e.norm_squared() <= c.lyapunov(&x) * (1.0 + 1e-12) + 1e-15);
-            prop_assert!(c.lyapunov(&x) <= c.c2() * e.norm_squared() * (1.0 + 1e-12) + 1e-15);
+            prop_assert!(c.lyapunov(&x) <= c.c2().unwrap() * e.norm_squared() * (1.0 + 1e-12) + 1e-15);
         }
     }
 }

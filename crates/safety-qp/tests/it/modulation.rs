@@ -56,9 +56,9 @@ fn modulated_velocity_matches_reference_library() {
         (TailEffect::Present, "True"),
     ] {
         let settings = ModulationSettings { tail_effect: tail };
-        let c = ModulationFilter::new(ds, vec![circle], settings).unwrap();
+        let c = ModulationFilter::new(ds.clone(), vec![circle], settings).unwrap();
         n += check(&c, &f["points"][format!("circle_tail_effect_{name}")]);
-        let s = ModulationFilter::new(ds, vec![star], settings).unwrap();
+        let s = ModulationFilter::new(ds.clone(), vec![star], settings).unwrap();
         n += check(&s, &f["points"][format!("star_tail_effect_{name}")]);
     }
     assert_eq!(n, 80);
@@ -71,7 +71,7 @@ fn modulation_keeps_the_boundary_impermeable_with_several_obstacles() {
     let a = Ball::new(Vector2::new(0.0, 0.0), 1.0).unwrap();
     let b = Ball::new(Vector2::new(0.0, 3.0), 0.8).unwrap();
     let filter = ModulationFilter::new(
-        ds,
+        ds.clone(),
         vec![a, b],
         ModulationSettings {
             tail_effect: TailEffect::Present,
@@ -93,7 +93,7 @@ fn modulation_keeps_the_boundary_impermeable_with_several_obstacles() {
     }
     assert!(matches!(
         ModulationFilter::<_, Ball<2>>::new(
-            ds,
+            ds.clone(),
             vec![],
             ModulationSettings {
                 tail_effect: TailEffect::Present
