@@ -7,6 +7,7 @@ mod figures;
 mod learn;
 mod plot;
 mod tidy;
+mod train;
 
 use anyhow::{bail, Context, Result};
 use std::path::{Path, PathBuf};
@@ -43,6 +44,7 @@ fn run(args: Vec<String>) -> Result<()> {
     match command.as_str() {
         "reproduce-paper" => reproduce_paper(rest),
         "fit-lpvds" => learn::fit_lpvds_command(rest),
+        "train-node" => train::train_node_command(rest),
         "tidy" => {
             let root = workspace_root();
             tidy::check_graph(&root)?;

@@ -42,8 +42,8 @@ pub enum Error {
         /// The best decay margin found (<= 0).
         margin: f64,
     },
-    /// The learned model failed its certificate check; it is never returned.
-    #[error("the learned LPV-DS failed its certificate check: {0}")]
+    /// The learned model (LPV-DS certificate, network shapes) failed its check; it is never returned.
+    #[error("the learned model failed its check: {0}")]
     Uncertified(ds_models::Error),
     /// A model file could not be read.
     #[error("model JSON: {0}")]

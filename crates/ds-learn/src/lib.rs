@@ -45,12 +45,18 @@ pub mod evaluation;
 mod gmm;
 mod import;
 mod lpv;
+mod nn;
+mod node;
 mod rng;
 mod stability;
+pub mod tape;
+mod value_net;
 
 pub use error::Error;
 pub use gmm::{fit_gmm, select_gmm, Gmm, GmmSettings};
 pub use import::import_lpvds_json;
 pub use lpv::{fit_lpvds, ClusterFeatures, LpvFit, LpvSettings, Stage, Trajectory};
+pub use node::{fit_stable_node, NodeFit, NodeProgress, NodeSettings};
 pub use rng::SplitMix64;
 pub use stability::{common_lyapunov, lyapunov_from_data, matrices_from_data};
+pub use value_net::{fit_value_network, ValueNetFit, ValueNetProgress, ValueNetSettings};

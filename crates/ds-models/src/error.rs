@@ -66,6 +66,24 @@ pub enum Error {
         /// Number of matrices.
         matrices: usize,
     },
+    /// A network's layers do not fit together (or exceed the inference limits).
+    #[error("{what}: {detail}")]
+    NetworkShape {
+        /// The network.
+        what: &'static str,
+        /// What does not fit.
+        detail: String,
+    },
+    /// A hidden-to-hidden weight of an input-convex network is negative, so it is not convex.
+    #[error(
+        "ICNN hidden layer U_{layer} has a negative weight {value}: the network is not convex"
+    )]
+    NegativeIcnnWeight {
+        /// k of U_k.
+        layer: usize,
+        /// The weight.
+        value: f64,
+    },
     /// A check that needs the quadratic form V_L = (x - x*)^T P (x - x*) was given a learned V_L.
     #[error("this needs a quadratic Lyapunov function, the certificate has a learned one")]
     NotQuadratic,

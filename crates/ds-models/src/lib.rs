@@ -6,8 +6,10 @@
 //! horizon of Eq. (tfin) is computed (Assumption 2). Where the flow phi_tau(x) is known in closed
 //! form (Sec. "Analytical DS"), [`Flow`] exposes it with its sensitivity d phi_tau / dx.
 //!
-//! Models: [`LinearDs`] x_dot = A (x - x*) for any Hurwitz A (also non-normal), [`SpiralDs`], and
-//! the LPV-DS [`LpvDs`] (Sec. "LPV-DS"; its parameters serialise to JSON with the `serde` feature).
+//! Models: [`LinearDs`] x_dot = A (x - x*) for any Hurwitz A (also non-normal), [`SpiralDs`],
+//! the LPV-DS [`LpvDs`] (Sec. "LPV-DS") and the stable Neural ODE [`StableNode`] with its ICNN
+//! Lyapunov function (Sec. "Neural ODE", module [`neural`]); parameters serialise to JSON with
+//! the `serde` feature.
 //! A [`StabilityCertificate`] is never trusted: constructors either derive it (Lyapunov equation) or
 //! verify the one given, and reject unstable or non-finite input with a typed [`Error`].
 //!
@@ -33,12 +35,14 @@ mod certificate;
 mod error;
 mod linear;
 mod lpv;
+pub mod neural;
 mod spiral;
 
 pub use certificate::{LyapunovFunction, StabilityCertificate};
 pub use error::Error;
 pub use linear::{matrix_exponential, LinearDs};
 pub use lpv::{LpvDs, LpvDsParameters};
+pub use neural::{StableNode, StableNodeParameters};
 pub use spiral::{SpiralDs, SpiralSettings};
 
 use nalgebra::{SMatrix, SVector};

@@ -49,6 +49,7 @@ mod error;
 mod horizon;
 #[cfg(feature = "landscape")]
 mod landscape;
+mod learned;
 mod ode;
 mod rollout;
 mod scan;
@@ -59,6 +60,7 @@ pub use error::Error;
 pub use horizon::{BoundHorizon, Horizon, HorizonCap, HorizonRule, HorizonTime};
 #[cfg(feature = "landscape")]
 pub use landscape::{landscape, Grid, Landscape};
+pub use learned::LearnedValue;
 pub use rollout::{RolloutSettings, RolloutValue};
 pub use softmin::{softmin, Softmin, SoftminSettings, SoftminValue};
 
@@ -77,6 +79,8 @@ pub enum MinimiserKind {
     HorizonEnd,
     /// The window minimum is at least h_eta, so V = h_eta (constant): grad V = 0.
     Capped,
+    /// V is a regression ([`LearnedValue`]): no minimiser is known (its time is NaN).
+    Learned,
 }
 
 /// The minimiser tau* of h(phi_tau(x)) over the horizon.

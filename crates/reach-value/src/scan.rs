@@ -108,7 +108,7 @@ impl<const N: usize> Tracker<N> {
             MinimiserKind::HorizonEnd => {
                 c.sensitivity.transpose() * c.grad_h + c.grad_h.dot(&c.velocity) * horizon.gradient
             }
-            MinimiserKind::Capped => SVector::zeros(),
+            MinimiserKind::Capped | MinimiserKind::Learned => SVector::zeros(),
         };
         ValueSample {
             value: c.value,

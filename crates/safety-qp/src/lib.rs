@@ -7,7 +7,8 @@
 //!   [`solve_small`], [`ClarabelQp`]);
 //! - the filters, one call per control tick ([`SafetyFilter::filter`], allocation-free):
 //!   [`StackedFilter`] (CBF-on-V + CBF-on-h, Sec. "Saddle point removal"; the project's default),
-//!   [`CbfOnV`] (Eq. qp-safety alone), [`LyapunovSlackFilter`] (Eq. qp-safety1);
+//!   [`CbfOnV`] (Eq. qp-safety alone), [`LyapunovSlackFilter`] (Eq. qp-safety1), and for the
+//!   Neural ODE the paper's last-layer projection [`LastLayerFilter`] (Eqs. node-clf, node-cbf);
 //! - the baselines [`CbfOnH`] (Sec. "Geometric CBF") and [`ModulationFilter`] (Sec. "Modulation").
 //!
 //! Every tick returns a [`FilterOutcome`] (command, correction, status, V, h), never a panic:
@@ -42,6 +43,7 @@
 mod clarabel_qp;
 mod error;
 mod filters;
+mod last_layer;
 mod modulation;
 mod qp;
 
@@ -52,5 +54,6 @@ pub use filters::{
     FilterStatus, InfeasiblePolicy, LyapunovSlackFilter, LyapunovSlackSettings, Nominal,
     SafetyFilter, StackedFilter, StackedSettings,
 };
+pub use last_layer::{LastLayerFilter, LastLayerSettings};
 pub use modulation::{modulate, ModulationFilter, ModulationSettings, TailEffect};
 pub use qp::{project_one, solve_small, Barrier, Constraint, QpSolution, MAX_ROWS};

@@ -1,0 +1,425 @@
+//! Training the stable Neural ODE (paper, Sec. "Neural ODE"; Manek and Kolter 2019) by velocity
+//! matching on demonstrations.
+
+use crate::nn::{export_icnn, export_mlp, icnn, init_icnn, init_mlp, mlp, project_icnn, Adam};
+use crate::rng::SplitMix64;
+use crate::tape::{Map, Tape, Var};
+use crate::{Error, Trajectory};
+use ds_models::neural::Activation;
+use ds_models::{StableNode, StableNodeParameters};
+use nalgebra::{DMatrix, Vector2};
+
+/// Settings of [`fit_stable_node`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct NodeSettings {
+    /// Hidden units per layer of both networks (two hidden layers each).
+    pub hidden: usize,
+    /// alpha_L (1/s): the decay rate the projection enforces.
+    pub decay_rate: f64,
+    /// eps of V_L = sigma_d(g - g(0)) + eps ||x~||^2 (per normalised length squared).
+    pub epsilon: f64,
+    /// d, the width of the smoothed ReLU.
+    pub smoothing: f64,
+    /// Full-batch Adam steps.
+    pub iterations: usize,
+    /// Adam's step size at the start; it decays by cosine to 1% at the end.
+    pub learning_rate: f64,
+    /// Keep every `stride`-th sample of each demonstration.
+    pub stride: usize,
+    /// Seed of the initialisation.
+    pub seed: u64,
+}
+
+impl Default for NodeSettings {
+    fn default() -> Self {
+        Self {
+            hidden: 32,
+            decay_rate: 0.3,
+            epsilon: 1e-2,
+            smoothing: 0.1,
+            iterations: 3000,
+            learning_rate: 5e-3,
+            stride: 10,
+            seed: 7,
+        }
+    }
+}
+
+/// Progress of [`fit_stable_node`]: the step and the mean squared velocity error (normalised).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct NodeProgress {
+    /// Adam steps done.
+    pub iteration: usize,
+    /// The loss after them.
+    pub loss: f64,
+}
+
+/// A trained stable Neural ODE.
+#[derive(Clone, Debug)]
+pub struct NodeFit {
+    /// The model, stable by construction.
+    pub ds: StableNode<2>,
+    /// Its weights (the JSON export).
+    pub parameters: StableNodeParameters,
+    /// Final loss: mean ||f~(x~) - x~_dot||^2 over the training samples (normalised units).
+    pub loss: f64,
+    /// Samples used.
+    pub samples: usize,
+}
+
+/// The training data in the networks' frame.
+pub(crate) struct NodeData {
+    pub(crate) states: DMatrix<f64>,
+    pub(crate) velocities: DMatrix<f64>,
+    pub(crate) scale: f64,
+}
+
+/// Preprocessing: every `stride`-th sample of each demonstration without its final (zero-velocity)
+/// sample, states shifted to the attractor and divided by s = the largest distance to it;
+/// velocities divided by s (time is not rescaled).
+pub(crate) fn prepare(
+    demonstrations: &[Trajectory],
+    attractor: &Vector2<f64>,
+    stride: usize,
+) -> Result<NodeData, Error> {
+    let mut xs = Vec::new();
+    let mut vs = Vec::new();
+    for d in demonstrations {
+        let n = d.positions.len().min(d.velocities.len());
+        for i in (0..n.saturating_sub(1)).step_by(stride.max(1)) {
+            let (x, v) = (d.positions[i], d.velocities[i]);
+            if !(x.iter().chain(v.iter()).all(|c| c.is_finite())) {
+                return Err(Error::NotFinite {
+                    what: "demonstration sample",
+                });
+            }
+            xs.push(x - attractor);
+            vs.push(v);
+        }
+    }
+    if xs.len() < 10 {
+        return Err(Error::TooFewSamples {
+            what: "the Neural ODE",
+            needed: 10,
+            found: xs.len(),
+        });
+    }
+    let scale = xs.iter().map(|x| x.norm()).fold(0.0, f64::max);
+    if scale <= 0.0 {
+        return Err(Error::InvalidSetting {
+            what: "demonstrations",
+            reason: "every sample sits on the attractor",
+        });
+    }
+    let b = xs.len();
+    Ok(NodeData {
+        states: DMatrix::from_fn(2, b, |r, c| xs[c][r] / scale),
+        velocities: DMatrix::from_fn(2, b, |r, c| vs[c][r] / scale),
+        scale,
+    })
+}
+
+/// The networks' parameter lists.
+pub(crate) struct NodeParams {
+    pub(crate) nominal: Vec<DMatrix<f64>>,
+    pub(crate) icnn: Vec<DMatrix<f64>>,
+}
+
+/// The projected velocity f~ of a batch on the tape (the same arithmetic as
+/// `StableNode::velocity`, batched). Returns f~ and the parameter variables (nominal, then ICNN).
+pub(crate) fn velocity_on_tape(
+    tape: &mut Tape,
+    params: &NodeParams,
+    settings: &NodeSettings,
+    states: &DMatrix<f64>,
+) -> (Var, Vec<Var>) {
+    let vars: Vec<Var> = params
+        .nominal
+        .iter()
+        .chain(&params.icnn)
+        .map(|p| tape.leaf(p.clone()))
+        .collect();
+    let (nominal, icnn_vars) = vars.split_at(params.nominal.len());
+    let x = tape.leaf(states.clone());
+    let origin = tape.leaf(DMatrix::zeros(states.nrows(), 1));
+    // f^ = net(x) - net(0).
+    let net = mlp(tape, nominal, Activation::Tanh, x);
+    let net0 = mlp(tape, nominal, Activation::Tanh, origin);
+    let net0 = tape.scale(net0, -1.0);
+    let fhat = tape.add_column(net, net0);
+    // V_L = sigma_d(g - g(0)) + eps |x|^2 and its gradient.
+    let (g, grad_g) = icnn(tape, icnn_vars, x);
+    let (g0, _) = icnn(tape, icnn_vars, origin);
+    let g0 = tape.scale(g0, -1.0);
+    let u = tape.add_column(g, g0);
+    let sq = states.component_mul(states);
+    let quad = tape.leaf(DMatrix::from_row_slice(
+        1,
+        states.ncols(),
+        (sq.row_sum() * settings.epsilon).as_slice(),
+    ));
+    let relu = tape.map(u, Map::SmoothRelu(settings.smoothing));
+    let v = tape.add(relu, quad);
+    let slope = tape.map(u, Map::SmoothReluSlope(settings.smoothing));
+    let grad = tape.mul_row(grad_g, slope);
+    let lin = tape.leaf(states * (2.0 * settings.epsilon));
+    let grad_v = tape.add(grad, lin);
+    // f~ = f^ - grad V ReLU(grad V . f^ + alpha V) / |grad V|^2.
+    let gf = tape.mul(grad_v, fhat);
+    let gf = tape.sum_rows(gf);
+    let av = tape.scale(v, settings.decay_rate);
+    let q = tape.add(gf, av);
+    let r = tape.map(q, Map::Relu);
+    let gg = tape.mul(grad_v, grad_v);
+    let gg = tape.sum_rows(gg);
+    let gg = tape.offset(gg, 1e-300);
+    let ratio = tape.div(r, gg);
+    let correction = tape.mul_row(grad_v, ratio);
+    let f = tape.sub(fhat, correction);
+    (f, vars)
+}
+
+/// The loss mean ||f~ - x~_dot||^2 on the tape.
+pub(crate) fn loss_on_tape(
+    tape: &mut Tape,
+    params: &NodeParams,
+    settings: &NodeSettings,
+    data: &NodeData,
+) -> (Var, Vec<Var>) {
+    let (f, vars) = velocity_on_tape(tape, params, settings, &data.states);
+    let y = tape.leaf(data.velocities.clone());
+    let e = tape.sub(f, y);
+    let e2 = tape.mul(e, e);
+    let s = tape.sum(e2);
+    (tape.scale(s, 1.0 / data.states.ncols() as f64), vars)
+}
+
+pub(crate) fn init_params(settings: &NodeSettings) -> NodeParams {
+    let mut rng = SplitMix64::new(settings.seed);
+    let h = settings.hidden;
+    NodeParams {
+        nominal: init_mlp(&[2, h, h, 2], &mut rng),
+        icnn: init_icnn(2, &[h, h], &mut rng),
+    }
+}
+
+fn export(
+    params: &NodeParams,
+    settings: &NodeSettings,
+    attractor: &Vector2<f64>,
+    scale: f64,
+) -> StableNodeParameters {
+    StableNodeParameters {
+        attractor: attractor.as_slice().to_vec(),
+        scale,
+        decay_rate: settings.decay_rate,
+        epsilon: settings.epsilon,
+        smoothing: settings.smoothing,
+        nominal: export_mlp(&params.nominal, Activation::Tanh),
+        lyapunov: export_icnn(&params.icnn),
+    }
+}
+
+fn validate(settings: &NodeSettings) -> Result<(), Error> {
+    if settings.hidden == 0 || settings.hidden > ds_models::neural::MAX_WIDTH {
+        return Err(Error::InvalidSetting {
+            what: "hidden",
+            reason: "must be 1 to 64 units",
+        });
+    }
+    for (what, v) in [
+        ("decay_rate", settings.decay_rate),
+        ("epsilon", settings.epsilon),
+        ("smoothing", settings.smoothing),
+        ("learning_rate", settings.learning_rate),
+    ] {
+        if !(v.is_finite() && v > 0.0) {
+            return Err(Error::InvalidSetting {
+                what,
+                reason: "must be finite and positive",
+            });
+        }
+    }
+    if settings.stride == 0 {
+        return Err(Error::InvalidSetting {
+            what: "stride",
+            reason: "must be at least 1",
+        });
+    }
+    Ok(())
+}
+
+/// Trains a stable Neural ODE converging to `attractor` on the demonstrations (velocity matching,
+/// full-batch Adam with a cosine schedule, U_k >= 0 projected after every step). Deterministic
+/// for a seed. `progress` is called every 100 steps and at the end.
+pub fn fit_stable_node(
+    demonstrations: &[Trajectory],
+    attractor: Vector2<f64>,
+    settings: &NodeSettings,
+    progress: &mut dyn FnMut(NodeProgress),
+) -> Result<NodeFit, Error> {
+    validate(settings)?;
+    if !attractor.iter().all(|a| a.is_finite()) {
+        return Err(Error::NotFinite { what: "attractor" });
+    }
+    let data = prepare(demonstrations, &attractor, settings.stride)?;
+    let mut params = init_params(settings);
+    let mut all: Vec<DMatrix<f64>> = params.nominal.iter().chain(&params.icnn).cloned().collect();
+    let mut adam = Adam::new(&all, settings.learning_rate);
+    let split = params.nominal.len();
+    for it in 0..settings.iterations {
+        let mut tape = Tape::new();
+        let (l, vars) = loss_on_tape(&mut tape, &params, settings, &data);
+        let loss = tape.value(l)[(0, 0)];
+        if !loss.is_finite() {
+            return Err(Error::NotFinite {
+                what: "Neural ODE training loss",
+            });
+        }
+        let grads = tape.gradients(l);
+        let g: Vec<DMatrix<f64>> = vars.iter().map(|v| grads[v.index()].clone()).collect();
+        let progress_t = it as f64 / settings.iterations as f64;
+        let factor = 0.01 + 0.99 * 0.5 * (1.0 + (std::f64::consts::PI * progress_t).cos());
+        adam.update(&mut all, &g, factor);
+        let (nominal, icnn) = all.split_at_mut(split);
+        project_icnn(icnn);
+        params.nominal = nominal.to_vec();
+        params.icnn = icnn.to_vec();
+        if (it + 1) % 100 == 0 {
+            progress(NodeProgress {
+                iteration: it + 1,
+                loss,
+            });
+        }
+    }
+    // The loss of the final weights.
+    let mut tape = Tape::new();
+    let (l, _) = loss_on_tape(&mut tape, &params, settings, &data);
+    let loss = tape.value(l)[(0, 0)];
+    if settings.iterations % 100 != 0 {
+        progress(NodeProgress {
+            iteration: settings.iterations,
+            loss,
+        });
+    }
+    let parameters = export(&params, settings, &attractor, data.scale);
+    let ds = StableNode::new(parameters.clone()).map_err(Error::Uncertified)?;
+    Ok(NodeFit {
+        ds,
+        parameters,
+        loss,
+        samples: data.states.ncols(),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ds_models::DynamicalSystem;
+
+    fn small_settings() -> NodeSettings {
+        NodeSettings {
+            hidden: 5,
+            ..NodeSettings::default()
+        }
+    }
+
+    fn data() -> NodeData {
+        let mut rng = SplitMix64::new(3);
+        let states = DMatrix::from_fn(2, 12, |_, _| 2.0 * rng.uniform() - 1.0);
+        let velocities = DMatrix::from_fn(2, 12, |_, _| 2.0 * rng.uniform() - 1.0);
+        NodeData {
+            states,
+            velocities,
+            scale: 1.0,
+        }
+    }
+
+    fn loss(params: &NodeParams, settings: &NodeSettings, data: &NodeData) -> f64 {
+        let mut tape = Tape::new();
+        let (l, _) = loss_on_tape(&mut tape, params, settings, data);
+        tape.value(l)[(0, 0)]
+    }
+
+    /// Every parameter gradient of the stable-NODE loss (which contains grad V_L) agrees with
+    /// central finite differences.
+    #[test]
+    fn loss_gradients_match_finite_differences() {
+        let settings = NodeSettings {
+            // A slow decay keeps some samples on each side of the projection's switch.
+            decay_rate: 0.5,
+            ..small_settings()
+        };
+        let data = data();
+        let mut params = init_params(&settings);
+        // Push the ICNN into the quadratic and linear parts of the smoothed ReLU.
+        for p in params.icnn.iter_mut() {
+            p.apply(|w| *w *= 3.0);
+        }
+        // The samples cover both branches of the projection.
+        let ds = StableNode::<2>::new(export(&params, &settings, &Vector2::zeros(), 1.0)).unwrap();
+        let projected = (0..data.states.ncols())
+            .filter(|&c| {
+                let x = Vector2::new(data.states[(0, c)], data.states[(1, c)]);
+                (ds.velocity(&x) - ds.nominal_velocity(&x)).norm() > 1e-9
+            })
+            .count();
+        assert!(
+            projected > 0 && projected < data.states.ncols(),
+            "{projected}"
+        );
+        let mut tape = Tape::new();
+        let (l, vars) = loss_on_tape(&mut tape, &params, &settings, &data);
+        let grads = tape.gradients(l);
+        let n_nominal = params.nominal.len();
+        let mut checked = 0;
+        let mut worst: f64 = 0.0;
+        for (k, var) in vars.iter().enumerate() {
+            let analytic = &grads[var.index()];
+            for i in 0..analytic.len() {
+                let h = 1e-6;
+                let perturb = |params: &mut NodeParams, d: f64| {
+                    if k < n_nominal {
+                        params.nominal[k][i] += d;
+                    } else {
+                        params.icnn[k - n_nominal][i] += d;
+                    }
+                };
+                perturb(&mut params, h);
+                let up = loss(&params, &settings, &data);
+                perturb(&mut params, -2.0 * h);
+                let down = loss(&params, &settings, &data);
+                perturb(&mut params, h);
+                let fd = (up - down) / (2.0 * h);
+                let err = (fd - analytic[i]).abs() / (1e-6 + fd.abs().max(analytic[i].abs()));
+                worst = worst.max(err);
+                checked += 1;
+            }
+        }
+        assert_eq!(checked, 120);
+        assert!(worst < 1e-4, "worst relative gradient error {worst}");
+    }
+
+    /// The trainer's batched velocity equals the inference model's at every sample.
+    #[test]
+    fn training_forward_equals_inference() {
+        let settings = small_settings();
+        let data = data();
+        let mut params = init_params(&settings);
+        for p in params.icnn.iter_mut() {
+            p.apply(|w| *w *= 3.0);
+        }
+        let attractor = Vector2::new(0.3, -0.2);
+        let scale = 2.5;
+        let ds = StableNode::<2>::new(export(&params, &settings, &attractor, scale)).unwrap();
+        let mut tape = Tape::new();
+        let (f, _) = velocity_on_tape(&mut tape, &params, &settings, &data.states);
+        let f = tape.value(f);
+        for c in 0..data.states.ncols() {
+            let x = attractor + scale * Vector2::new(data.states[(0, c)], data.states[(1, c)]);
+            let v = ds.velocity(&x) / scale;
+            let err = (v - Vector2::new(f[(0, c)], f[(1, c)])).norm();
+            assert!(err < 1e-12 * (1.0 + v.norm()), "sample {c}: {err}");
+        }
+    }
+}

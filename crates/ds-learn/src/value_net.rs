@@ -1,0 +1,154 @@
+//! Regressing the value network V_theta on rollout targets (paper, Sec. "Neural ODE": "We learn it
+//! with an MLP V_theta regressed on rollout targets {x0, min_tau h(phi_tau(x0))}").
+
+use crate::nn::{export_mlp, init_mlp, mlp, Adam};
+use crate::rng::SplitMix64;
+use crate::tape::{Tape, Var};
+use crate::Error;
+use ds_models::neural::{Activation, ValueNetwork, ValueNetworkParameters};
+use nalgebra::{DMatrix, SVector};
+
+/// Settings of [`fit_value_network`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ValueNetSettings {
+    /// Hidden units per layer (two tanh layers).
+    pub hidden: usize,
+    /// Full-batch Adam steps.
+    pub iterations: usize,
+    /// Adam's step size at the start (cosine decay to 1%).
+    pub learning_rate: f64,
+    /// Seed of the initialisation.
+    pub seed: u64,
+}
+
+impl Default for ValueNetSettings {
+    fn default() -> Self {
+        Self {
+            hidden: 32,
+            iterations: 4000,
+            learning_rate: 5e-3,
+            seed: 7,
+        }
+    }
+}
+
+/// A trained value network.
+#[derive(Clone, Debug)]
+pub struct ValueNetFit<const N: usize> {
+    /// The network, ready for inference.
+    pub network: ValueNetwork<N>,
+    /// Final mean squared error on the (normalised) training targets.
+    pub loss: f64,
+}
+
+/// Progress of [`fit_value_network`] every 100 steps.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ValueNetProgress {
+    /// Adam steps done.
+    pub iteration: usize,
+    /// Mean squared error (normalised targets).
+    pub loss: f64,
+}
+
+/// Fits V_theta to `targets` at `states` by mean squared error (inputs centred on their mean and
+/// divided by their largest distance to it; targets divided by their largest magnitude).
+/// Deterministic for a seed.
+pub fn fit_value_network<const N: usize>(
+    states: &[SVector<f64, N>],
+    targets: &[f64],
+    settings: &ValueNetSettings,
+    progress: &mut dyn FnMut(ValueNetProgress),
+) -> Result<ValueNetFit<N>, Error> {
+    if states.len() != targets.len() {
+        return Err(Error::InvalidSetting {
+            what: "targets",
+            reason: "need one target per state",
+        });
+    }
+    if states.len() < 10 {
+        return Err(Error::TooFewSamples {
+            what: "the value network",
+            needed: 10,
+            found: states.len(),
+        });
+    }
+    if settings.hidden == 0 || settings.hidden > ds_models::neural::MAX_WIDTH {
+        return Err(Error::InvalidSetting {
+            what: "hidden",
+            reason: "must be 1 to 64 units",
+        });
+    }
+    if !(settings.learning_rate.is_finite() && settings.learning_rate > 0.0) {
+        return Err(Error::InvalidSetting {
+            what: "learning_rate",
+            reason: "must be finite and positive",
+        });
+    }
+    if states.iter().any(|x| x.iter().any(|c| !c.is_finite()))
+        || targets.iter().any(|t| !t.is_finite())
+    {
+        return Err(Error::NotFinite {
+            what: "value-network sample",
+        });
+    }
+    let n = states.len();
+    let centre = states.iter().sum::<SVector<f64, N>>() / n as f64;
+    let scale = states
+        .iter()
+        .map(|x| (x - centre).norm())
+        .fold(0.0, f64::max)
+        .max(f64::MIN_POSITIVE);
+    let output_scale = targets
+        .iter()
+        .map(|t| t.abs())
+        .fold(0.0, f64::max)
+        .max(f64::MIN_POSITIVE);
+    let x = DMatrix::from_fn(N, n, |r, c| (states[c][r] - centre[r]) / scale);
+    let y = DMatrix::from_fn(1, n, |_, c| targets[c] / output_scale);
+    let mut rng = SplitMix64::new(settings.seed);
+    let h = settings.hidden;
+    let mut params = init_mlp(&[N, h, h, 1], &mut rng);
+    let mut adam = Adam::new(&params, settings.learning_rate);
+    let loss_of = |params: &[DMatrix<f64>]| -> (Tape, Var, Vec<Var>) {
+        let mut tape = Tape::new();
+        let vars: Vec<Var> = params.iter().map(|p| tape.leaf(p.clone())).collect();
+        let xv = tape.leaf(x.clone());
+        let out = mlp(&mut tape, &vars, Activation::Tanh, xv);
+        let yv = tape.leaf(y.clone());
+        let e = tape.sub(out, yv);
+        let e2 = tape.mul(e, e);
+        let s = tape.sum(e2);
+        let l = tape.scale(s, 1.0 / n as f64);
+        (tape, l, vars)
+    };
+    for it in 0..settings.iterations {
+        let (tape, l, vars) = loss_of(&params);
+        let loss = tape.value(l)[(0, 0)];
+        if !loss.is_finite() {
+            return Err(Error::NotFinite {
+                what: "value-network training loss",
+            });
+        }
+        let grads = tape.gradients(l);
+        let g: Vec<DMatrix<f64>> = vars.iter().map(|v| grads[v.index()].clone()).collect();
+        let t = it as f64 / settings.iterations as f64;
+        let factor = 0.01 + 0.99 * 0.5 * (1.0 + (std::f64::consts::PI * t).cos());
+        adam.update(&mut params, &g, factor);
+        if (it + 1) % 100 == 0 {
+            progress(ValueNetProgress {
+                iteration: it + 1,
+                loss,
+            });
+        }
+    }
+    let (tape, l, _) = loss_of(&params);
+    let loss = tape.value(l)[(0, 0)];
+    let network = ValueNetwork::new(ValueNetworkParameters {
+        centre: centre.as_slice().to_vec(),
+        scale,
+        output_scale,
+        network: export_mlp(&params, Activation::Tanh),
+    })
+    .map_err(Error::Uncertified)?;
+    Ok(ValueNetFit { network, loss })
+}

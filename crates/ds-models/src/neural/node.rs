@@ -1,0 +1,319 @@
+//! The stable Neural ODE of Manek and Kolter (2019), as the paper's Sec. "Neural ODE" uses it.
+
+use super::{smooth_relu, Dense, Icnn, IcnnParameters, Mlp, MlpParameters, Real, MAX_WIDTH};
+use crate::{DynamicalSystem, Error, LyapunovFunction, StabilityCertificate};
+use nalgebra::{SMatrix, SVector};
+use std::sync::Arc;
+
+/// The weights and constants of a stable Neural ODE. The networks see the normalised state
+/// x~ = (x - x*) / s; the velocity is x_dot = s f~(x~) (time is not rescaled).
+///
+/// - V_L(x) = sigma_d(g(x~) - g(0)) + eps ||x~||^2 with g the ICNN `lyapunov` and sigma_d the
+///   smoothed ReLU: convex, V_L(x*) = 0, V_L >= eps ||x - x*||^2 / s^2.
+/// - f^(x~) = net(x~) - net(0), the `nominal` network, zero at the attractor.
+/// - f~ = f^ - grad V_L ReLU(grad V_L . f^ + alpha_L V_L) / ||grad V_L||^2, the projection that
+///   makes grad V_L . f~ <= -alpha_L V_L hold everywhere (the CLF condition, Eq. node-clf).
+#[derive(Clone, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct StableNodeParameters {
+    /// x* (state units), N entries.
+    pub attractor: Vec<f64>,
+    /// s > 0, the normalising length (state units).
+    pub scale: f64,
+    /// alpha_L > 0 (1/s), the decay rate the projection enforces.
+    pub decay_rate: f64,
+    /// eps > 0, the quadratic term of V_L (per normalised length squared).
+    pub epsilon: f64,
+    /// d > 0, the width of the smoothed ReLU (units of g).
+    pub smoothing: f64,
+    /// The nominal network, N inputs and N outputs (normalised lengths per second).
+    pub nominal: MlpParameters,
+    /// The input-convex network g, N inputs.
+    pub lyapunov: IcnnParameters,
+}
+
+/// The learned Lyapunov function V_L(x) = sigma_d(g(x~) - g(0)) + eps ||x~||^2 of a
+/// [`StableNode`] (Manek and Kolter's construction, paper Sec. "Neural ODE").
+#[derive(Clone, Debug)]
+pub struct NodeLyapunov<const N: usize> {
+    icnn: Icnn,
+    offset: f64,
+    attractor: SVector<f64, N>,
+    scale: f64,
+    epsilon: f64,
+    smoothing: f64,
+}
+
+impl<const N: usize> NodeLyapunov<N> {
+    /// V_L and grad V_L with respect to the normalised state x~.
+    #[inline]
+    fn normalised<T: Real>(&self, xt: &[T; N]) -> (T, [T; N]) {
+        let mut grad = [T::constant(0.0); N];
+        let g = self.icnn.value_and_gradient_generic(xt, &mut grad) + (-self.offset);
+        let (s, ds, dds) = smooth_relu(g.value(), self.smoothing);
+        let slope = g.chain(ds, dds);
+        let mut v = g.chain(s, ds);
+        for k in 0..N {
+            v = v + xt[k] * xt[k] * self.epsilon;
+            grad[k] = grad[k] * slope + xt[k] * (2.0 * self.epsilon);
+        }
+        (v, grad)
+    }
+
+    fn normalise(&self, x: &SVector<f64, N>) -> [f64; N] {
+        let mut xt = [0.0; N];
+        for k in 0..N {
+            xt[k] = (x[k] - self.attractor[k]) / self.scale;
+        }
+        xt
+    }
+
+    /// The input-convex network g.
+    pub fn icnn(&self) -> &Icnn {
+        &self.icnn
+    }
+}
+
+impl<const N: usize> LyapunovFunction<N> for NodeLyapunov<N> {
+    fn value_and_gradient(&self, x: &SVector<f64, N>) -> (f64, SVector<f64, N>) {
+        let (v, g) = self.normalised(&self.normalise(x));
+        (v, SVector::from(g) / self.scale)
+    }
+
+    /// In 2-D: 720 samples of the circle, the best three refined by golden-section search, the
+    /// smallest kept and lowered by a relative 1e-9. In other dimensions the quadratic bound
+    /// eps r^2 / s^2 (valid, more conservative).
+    fn sphere_minimum(&self, radius: f64) -> f64 {
+        let quadratic = self.epsilon * (radius / self.scale).powi(2);
+        if N != 2 {
+            return quadratic;
+        }
+        let at = |theta: f64| {
+            let mut x = self.attractor;
+            x[0] += radius * theta.cos();
+            x[1] += radius * theta.sin();
+            self.value_and_gradient(&x).0
+        };
+        let n = 720;
+        let step = std::f64::consts::TAU / n as f64;
+        let mut samples: Vec<(f64, f64)> = (0..n)
+            .map(|i| {
+                let t = i as f64 * step;
+                (at(t), t)
+            })
+            .collect();
+        samples.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let golden = 0.5 * (5f64.sqrt() - 1.0);
+        let mut best = samples[0].0;
+        for &(_, t) in samples.iter().take(3) {
+            let (mut a, mut b) = (t - step, t + step);
+            let mut c = b - golden * (b - a);
+            let mut d = a + golden * (b - a);
+            let (mut fc, mut fd) = (at(c), at(d));
+            for _ in 0..60 {
+                if fc < fd {
+                    b = d;
+                    d = c;
+                    fd = fc;
+                    c = b - golden * (b - a);
+                    fc = at(c);
+                } else {
+                    a = c;
+                    c = d;
+                    fc = fd;
+                    d = a + golden * (b - a);
+                    fd = at(d);
+                }
+            }
+            best = best.min(fc).min(fd);
+        }
+        (best * (1.0 - 1e-9)).max(quadratic)
+    }
+}
+
+/// A stable Neural ODE x_dot = f(x) (paper, Sec. "Neural ODE"; Manek and Kolter 2019): a nominal
+/// network projected so that its ICNN Lyapunov function decreases at rate alpha_L everywhere. Its
+/// certificate is the learned V_L ([`StabilityCertificate::learned`], c1 = eps / s^2).
+///
+/// `velocity` costs one pass of each network; `jacobian` one [`super::Dual`] pass (the
+/// projection contains grad V_L, so the Jacobian needs Hessian-vector products of g). Neither
+/// allocates.
+#[derive(Clone, Debug)]
+pub struct StableNode<const N: usize> {
+    parameters: StableNodeParameters,
+    nominal: Mlp,
+    nominal_at_attractor: [f64; N],
+    features_at_attractor: [f64; MAX_WIDTH],
+    lyapunov: Arc<NodeLyapunov<N>>,
+    certificate: StabilityCertificate<N>,
+    attractor: SVector<f64, N>,
+}
+
+impl<const N: usize> StableNode<N> {
+    /// Validates the weights (shapes, finiteness, U_k >= 0 of the ICNN) and the constants.
+    pub fn new(parameters: StableNodeParameters) -> Result<Self, Error> {
+        if parameters.attractor.len() != N {
+            return Err(Error::NetworkShape {
+                what: "Neural ODE attractor",
+                detail: format!("{} entries for a {N}-D state", parameters.attractor.len()),
+            });
+        }
+        let attractor = SVector::<f64, N>::from_column_slice(&parameters.attractor);
+        crate::check_finite_matrix("attractor", &attractor)?;
+        for (what, value) in [
+            ("Neural ODE scale", parameters.scale),
+            ("decay rate alpha_L", parameters.decay_rate),
+            ("V_L epsilon", parameters.epsilon),
+            ("smoothed ReLU width", parameters.smoothing),
+        ] {
+            if !value.is_finite() {
+                return Err(Error::NotFinite { what });
+            }
+            if value <= 0.0 {
+                return Err(Error::NotPositive { what, value });
+            }
+        }
+        let nominal = Mlp::new(parameters.nominal.clone())?;
+        let icnn = Icnn::new(parameters.lyapunov.clone())?;
+        if nominal.inputs() != N || nominal.outputs() != N || icnn.inputs() != N {
+            return Err(Error::NetworkShape {
+                what: "Neural ODE networks",
+                detail: format!(
+                    "nominal {} -> {}, ICNN {} inputs, for a {N}-D state",
+                    nominal.inputs(),
+                    nominal.outputs(),
+                    icnn.inputs()
+                ),
+            });
+        }
+        let zero = [0.0; N];
+        let mut nominal_at_attractor = [0.0; N];
+        let mut features_at_attractor = [0.0; MAX_WIDTH];
+        nominal.forward_with_features(&zero, &mut nominal_at_attractor, &mut features_at_attractor);
+        let mut scratch = [0.0; N];
+        let offset = icnn.value_and_gradient(&zero, &mut scratch);
+        let lyapunov = Arc::new(NodeLyapunov {
+            icnn,
+            offset,
+            attractor,
+            scale: parameters.scale,
+            epsilon: parameters.epsilon,
+            smoothing: parameters.smoothing,
+        });
+        let certificate = StabilityCertificate::learned(
+            attractor,
+            lyapunov.clone(),
+            parameters.decay_rate,
+            parameters.epsilon / (parameters.scale * parameters.scale),
+        )?;
+        Ok(Self {
+            parameters,
+            nominal,
+            nominal_at_attractor,
+            features_at_attractor,
+            lyapunov,
+            certificate,
+            attractor,
+        })
+    }
+
+    /// The weights and constants.
+    pub fn parameters(&self) -> &StableNodeParameters {
+        &self.parameters
+    }
+
+    /// The learned Lyapunov function V_L.
+    pub fn lyapunov(&self) -> &NodeLyapunov<N> {
+        &self.lyapunov
+    }
+
+    fn normalise(&self, x: &SVector<f64, N>) -> [f64; N] {
+        self.lyapunov.normalise(x)
+    }
+
+    /// f^ at a normalised state, and the last hidden activations minus theirs at the attractor
+    /// (so that f^ = W_K features: the DS is linear in its last-layer weights W_K; the bias
+    /// cancels in net(x~) - net(0)).
+    #[inline]
+    fn nominal_normalised<T: Real>(&self, xt: &[T; N]) -> ([T; N], [T; MAX_WIDTH]) {
+        let mut out = [T::constant(0.0); N];
+        let mut features = [T::constant(0.0); MAX_WIDTH];
+        self.nominal
+            .forward_with_features(xt, &mut out, &mut features);
+        for k in 0..N {
+            out[k] = out[k] + (-self.nominal_at_attractor[k]);
+        }
+        for (f, f0) in features.iter_mut().zip(&self.features_at_attractor) {
+            *f = *f + (-f0);
+        }
+        (out, features)
+    }
+
+    /// The projected velocity f~ at a normalised state.
+    #[inline]
+    fn velocity_normalised<T: Real>(&self, xt: &[T; N]) -> [T; N] {
+        let (mut f, _) = self.nominal_normalised(xt);
+        let (v, g) = self.lyapunov.normalised(xt);
+        let mut q = v * self.parameters.decay_rate;
+        let mut g2 = T::constant(0.0);
+        for k in 0..N {
+            q = q + g[k] * f[k];
+            g2 = g2 + g[k] * g[k];
+        }
+        if q.value() > 0.0 && g2.value() > f64::MIN_POSITIVE {
+            let ratio = q / g2;
+            for k in 0..N {
+                f[k] = f[k] - g[k] * ratio;
+            }
+        }
+        f
+    }
+
+    /// f^(x), the nominal network's velocity before the stabilising projection (state units per
+    /// second): the unconstrained DS of Eq. node-clf.
+    pub fn nominal_velocity(&self, x: &SVector<f64, N>) -> SVector<f64, N> {
+        SVector::from(self.nominal_normalised(&self.normalise(x)).0) * self.parameters.scale
+    }
+
+    /// The last layer of the nominal network: W_K (N rows) and the features phi(x) it multiplies,
+    /// written to `features[..width]` (the width is returned), with f^(x) = s W_K phi(x). The
+    /// DS's affine dependence on its last-layer parameters (paper, Eqs. node-clf, node-cbf).
+    pub fn last_layer(&self, x: &SVector<f64, N>, features: &mut [f64; MAX_WIDTH]) -> &Dense {
+        let (_, phi) = self.nominal_normalised(&self.normalise(x));
+        *features = phi;
+        let layers = &self.parameters.nominal.layers;
+        &layers[layers.len() - 1]
+    }
+}
+
+impl<const N: usize> DynamicalSystem<N> for StableNode<N> {
+    fn velocity(&self, x: &SVector<f64, N>) -> SVector<f64, N> {
+        SVector::from(self.velocity_normalised(&self.normalise(x))) * self.parameters.scale
+    }
+
+    fn jacobian(&self, x: &SVector<f64, N>) -> SMatrix<f64, N, N> {
+        self.velocity_and_jacobian(x).1
+    }
+
+    fn velocity_and_jacobian(&self, x: &SVector<f64, N>) -> (SVector<f64, N>, SMatrix<f64, N, N>) {
+        let xt = self.normalise(x);
+        let s = self.parameters.scale;
+        let mut dual = [super::Dual::<N>::constant(0.0); N];
+        for k in 0..N {
+            dual[k] = super::Dual::variable(xt[k], k);
+        }
+        let f = self.velocity_normalised(&dual);
+        // d f / dx = s (d f~ / d x~) (1 / s).
+        let velocity = SVector::from_fn(|i, _| f[i].value * s);
+        let jacobian = SMatrix::from_fn(|i, k| f[i].tangent[k]);
+        (velocity, jacobian)
+    }
+
+    fn attractor(&self) -> &SVector<f64, N> {
+        &self.attractor
+    }
+
+    fn certificate(&self) -> &StabilityCertificate<N> {
+        &self.certificate
+    }
+}
