@@ -20,7 +20,8 @@ pub fn train_node(
     let (demos, dt, _) = demonstrations(shape, source)?;
     let start = Instant::now();
     let fit = fit_stable_node(&demos, Vector2::zeros(), settings, &mut |p| {
-        if report > 0 && (p.iteration % report == 0 || p.iteration == settings.iterations) {
+        if report > 0 && (p.iteration.is_multiple_of(report) || p.iteration == settings.iterations)
+        {
             eprintln!(
                 "  {shape}: step {:>5}/{} loss {:.3e} ({:.1} s)",
                 p.iteration,

@@ -296,7 +296,7 @@ pub fn fit_stable_node(
     let mut tape = Tape::new();
     let (l, _) = loss_on_tape(&mut tape, &params, settings, &data);
     let loss = tape.value(l)[(0, 0)];
-    if settings.iterations % 100 != 0 {
+    if !settings.iterations.is_multiple_of(100) {
         progress(NodeProgress {
             iteration: settings.iterations,
             loss,
@@ -314,6 +314,7 @@ pub fn fit_stable_node(
 
 #[cfg(test)]
 mod tests {
+    #![allow(clippy::unwrap_used)]
     use super::*;
     use ds_models::DynamicalSystem;
 
