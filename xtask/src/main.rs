@@ -17,13 +17,20 @@ const USAGE: &str = "\
 usage: cargo xtask <command> [options]
 
 commands:
-  reproduce-paper [--only <id>] [--out <dir>] [--data-dir <dir>]
+  reproduce-paper [--only <id>] [--out <dir>] [--data-dir <dir>] [--retrain]
       Regenerate the paper's figures and tables (default output: docs/paper/).
-      Ids: spiral-landscape, table1, headon, main-a, main-c (main-c needs LASA:
-      DSREACH_DATA_DIR, the cache, or a first-use download)
+      Ids: spiral-landscape, table1, headon, main-a, main-b, main-c (main-b and main-c
+      need LASA: DSREACH_DATA_DIR, the cache, or a first-use download). main-b loads the
+      Neural ODE and value-network weights from fixtures/models/; --retrain trains them
+      afresh (and writes them next to the figure).
   fit-lpvds [--shape <LASA shape>] [--out <model.json>] [--data-dir <dir>] [--seed <n>]
       Learn a certified LPV-DS on a LASA shape (default JShape) and write its model JSON
       (stdout without --out); prints K, fit time and the reproduction metrics.
+  train-node [--shape <LASA shape>] [--out <node.json>] [--value-out <value.json>]
+             [--data-dir <dir>] [--seed <n>] [--iterations <n>] [--hidden <n>]
+             [--decay-rate <1/s>] [--learning-rate <r>]
+      Train the stable Neural ODE (ICNN Lyapunov function) and print its reproduction
+      metrics; with --value-out also the value network of panel (b) (JShape obstacle).
   tidy
       Check the crate graph and the purity of the maths crates (ARCHITECTURE.md).
   help
@@ -70,12 +77,14 @@ fn workspace_root() -> PathBuf {
 
 fn reproduce_paper(args: &[String]) -> Result<()> {
     let mut only: Option<String> = None;
+    let mut retrain = false;
     let mut out = workspace_root().join("docs").join("paper");
     let mut source = datasets::Source::from_env();
     let mut it = args.iter();
     while let Some(a) = it.next() {
         match a.as_str() {
             "--only" => only = Some(it.next().context("--only needs an id")?.clone()),
+            "--retrain" => retrain = true,
             "--out" => out = PathBuf::from(it.next().context("--out needs a directory")?),
             "--data-dir" => {
                 source = source.with_data_dir(it.next().context("--data-dir needs a folder")?)
@@ -84,7 +93,7 @@ fn reproduce_paper(args: &[String]) -> Result<()> {
         }
     }
     plot::register_fonts()?;
-    reproduce_into(&out, only.as_deref(), true, &source)
+    reproduce_into(&out, only.as_deref(), true, retrain, &source)
 }
 
 /// Runs the outputs (all, or the one with id `only`) into `out` and writes `results.json` there,
@@ -95,6 +104,7 @@ pub fn reproduce_into(
     out: &Path,
     only: Option<&str>,
     progress: bool,
+    retrain: bool,
     source: &datasets::Source,
 ) -> Result<()> {
     let outputs = figures::all();
@@ -132,7 +142,11 @@ pub fn reproduce_into(
             );
         }
         let start = Instant::now();
-        match (output.make)(&figures::Context { out, source }) {
+        match (output.make)(&figures::Context {
+            out,
+            source,
+            retrain,
+        }) {
             Ok(produced) if produced.skipped.is_some() => {
                 // Keep what an earlier run recorded for it.
                 if progress {

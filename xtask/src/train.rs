@@ -41,6 +41,7 @@ pub fn train_node(
 pub fn train_node_command(args: &[String]) -> Result<()> {
     let mut shape = "JShape".to_string();
     let mut out: Option<PathBuf> = None;
+    let mut value_out: Option<PathBuf> = None;
     let mut source = Source::from_env();
     let mut settings = NodeSettings::default();
     let mut it = args.iter();
@@ -49,6 +50,7 @@ pub fn train_node_command(args: &[String]) -> Result<()> {
         match a.as_str() {
             "--shape" => shape = value("--shape")?.clone(),
             "--out" => out = Some(PathBuf::from(value("--out")?)),
+            "--value-out" => value_out = Some(PathBuf::from(value("--value-out")?)),
             "--data-dir" => source = source.with_data_dir(value("--data-dir")?),
             "--seed" => settings.seed = value("--seed")?.parse()?,
             "--iterations" => settings.iterations = value("--iterations")?.parse()?,
@@ -76,6 +78,21 @@ pub fn train_node_command(args: &[String]) -> Result<()> {
             eprintln!("  wrote {}", path.display());
         }
         None => print!("{json}"),
+    }
+    if let Some(path) = value_out {
+        if shape != "JShape" {
+            bail!("--value-out trains the value network of panel (b), which uses JShape");
+        }
+        let (demos, _, _) = demonstrations(&shape, &source)?;
+        let network = crate::figures::main_b::train_value(
+            &fit.ds,
+            &demos,
+            &ds_learn::ValueNetSettings::default(),
+            true,
+        )?;
+        let json = serde_json::to_string(network.parameters())? + "\n";
+        std::fs::write(&path, json).with_context(|| format!("writing {}", path.display()))?;
+        eprintln!("  wrote {}", path.display());
     }
     Ok(())
 }

@@ -25,7 +25,7 @@ impl Default for ValueNetSettings {
     fn default() -> Self {
         Self {
             hidden: 32,
-            iterations: 4000,
+            iterations: 8000,
             learning_rate: 5e-3,
             seed: 7,
         }

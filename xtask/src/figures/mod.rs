@@ -2,6 +2,7 @@
 
 mod headon;
 mod main_a;
+pub mod main_b;
 mod main_c;
 mod scenario;
 mod spiral_landscape;
@@ -23,6 +24,8 @@ pub struct Produced {
 pub struct Context<'a> {
     pub out: &'a Path,
     pub source: &'a datasets::Source,
+    /// Retrain learned models instead of loading the committed weights (`--retrain`).
+    pub retrain: bool,
 }
 
 /// One reproducible output: an id for `--only`, the paper item it reproduces, and the function
@@ -57,6 +60,11 @@ pub fn all() -> Vec<Output> {
             make: main_a::make,
         },
         Output {
+            id: "main-b",
+            title: "Fig. main (b) and the Neural ODE tables: stable NODE on LASA JShape, learned V (needs the dataset)",
+            make: main_b::make,
+        },
+        Output {
             id: "main-c",
             title: "Fig. main (c): LPV-DS learned on LASA JShape, rollout V (needs the dataset)",
             make: main_c::make,
@@ -84,7 +92,7 @@ mod tests {
             allow_download: false,
             ..datasets::Source::from_env()
         };
-        crate::reproduce_into(&dir, None, false, &source).unwrap();
+        crate::reproduce_into(&dir, None, false, false, &source).unwrap();
         for entry in std::fs::read_dir(&dir).unwrap() {
             let file = entry.unwrap().path();
             let name = file.file_name().unwrap();

@@ -1,0 +1,508 @@
+//! Panel (b) of Fig. "main" and the Neural ODE tables (paper, Sec. "Neural ODE"): the stable
+//! Neural ODE learned on LASA JShape, the learned value network V_theta with its {V_theta = 0}
+//! boundary, four initial conditions (three with V(x0) < 0, one with V(x0) >= 0), nominal
+//! (dashed) and filtered (solid) rollouts; V_theta against the exact rollout V on a held-out grid;
+//! the last-layer projection (Eqs. node-clf, node-cbf) against the additive filters.
+//!
+//! The weights come from `fixtures/models/` (made by `cargo xtask train-node`, see its README);
+//! `--retrain` trains both networks afresh. The dataset is needed for the demonstrations and the
+//! reproduction metrics; without it the output is skipped with a message.
+
+use super::main_c::obstacle;
+use super::scenario::{
+    attractor_marker, ball_json, compare_rollouts, raster, round9, run_json, METRICS,
+};
+use super::Produced;
+use crate::learn::demonstrations;
+use crate::plot::{circle, save, Arrangement, Figure, MapPanel, Panel, PALETTE};
+use anyhow::{Context as _, Result};
+use closed_loop::{simulate, Metrics, RunSettings, Trace};
+use ds_learn::evaluation::evaluate;
+use ds_learn::{fit_stable_node, fit_value_network, NodeSettings, Trajectory, ValueNetSettings};
+use ds_models::neural::{ValueNetwork, ValueNetworkParameters};
+use ds_models::{DynamicalSystem, StableNode, StableNodeParameters};
+use geometry::SafetyFunction;
+use nalgebra::Vector2;
+use reach_value::{
+    landscape, Grid, Horizon, HorizonRule, LearnedValue, RolloutSettings, RolloutValue,
+    ValueFunction,
+};
+use safety_qp::{
+    FilterStatus, InfeasiblePolicy, LastLayerFilter, LastLayerSettings, LyapunovSlackFilter,
+    LyapunovSlackSettings, SafetyFilter, StackedFilter, StackedSettings,
+};
+use serde_json::{json, Value};
+use std::path::{Path, PathBuf};
+
+const GAINS: StackedSettings = StackedSettings {
+    value_gain: 1.0,
+    safety_gain: 1.0,
+    infeasible: InfeasiblePolicy::Priority,
+};
+
+/// The committed NODE weights.
+pub fn node_fixture() -> PathBuf {
+    crate::workspace_root().join("fixtures/models/node_jshape.json")
+}
+
+/// The committed value-network weights.
+pub fn value_fixture() -> PathBuf {
+    crate::workspace_root().join("fixtures/models/value_jshape.json")
+}
+
+/// The exact value through the NODE: rollout V, Lyapunov-level horizon (l = min V_L on the
+/// 1 mm sphere), h_eta cap, Dormand-Prince at rtol 1e-6 / atol 1e-9 m.
+pub fn exact_settings() -> RolloutSettings {
+    RolloutSettings {
+        horizon: Horizon {
+            rule: HorizonRule::LyapunovLevel,
+            eta: 1e-3,
+        },
+        relative_tolerance: 1e-6,
+        absolute_tolerance: 1e-9,
+        samples_per_step: 2,
+        ..RolloutSettings::default()
+    }
+}
+
+/// The map of the panel: the demonstrations' bounding box padded by 15%, 61 x 61 nodes.
+fn display_grid(demos: &[Trajectory]) -> Grid {
+    let (mut lo, mut hi) = (
+        Vector2::repeat(f64::INFINITY),
+        Vector2::repeat(f64::NEG_INFINITY),
+    );
+    for p in demos.iter().flat_map(|d| &d.positions) {
+        lo = lo.inf(p);
+        hi = hi.sup(p);
+    }
+    let pad = 0.15 * (hi - lo).max();
+    Grid {
+        x_min: lo.x - pad,
+        x_max: hi.x + pad,
+        y_min: lo.y - pad,
+        y_max: hi.y + pad,
+        nx: 61,
+        ny: 61,
+    }
+}
+
+/// The training grid of V_theta: 40 x 40 nodes over the map, and the held-out grid: 41 x 41
+/// nodes inset by a third of a training cell, so no held-out node is a training node.
+fn value_grids(map: &Grid) -> (Grid, Grid) {
+    let train = Grid {
+        nx: 40,
+        ny: 40,
+        ..*map
+    };
+    let dx = (map.x_max - map.x_min) / 39.0 / 3.0;
+    let dy = (map.y_max - map.y_min) / 39.0 / 3.0;
+    let held_out = Grid {
+        x_min: map.x_min + dx,
+        x_max: map.x_max - dx,
+        y_min: map.y_min + dy,
+        y_max: map.y_max - dy,
+        nx: 41,
+        ny: 41,
+    };
+    (train, held_out)
+}
+
+fn nodes(grid: &Grid) -> Vec<Vector2<f64>> {
+    let mut out = Vec::with_capacity(grid.nx * grid.ny);
+    for j in 0..grid.ny {
+        for i in 0..grid.nx {
+            out.push(Vector2::new(
+                grid.x_min + (grid.x_max - grid.x_min) * i as f64 / (grid.nx - 1) as f64,
+                grid.y_min + (grid.y_max - grid.y_min) * j as f64 / (grid.ny - 1) as f64,
+            ));
+        }
+    }
+    out
+}
+
+/// The exact V on a grid (in parallel), failing on any node that does not evaluate.
+fn exact_on(value: &impl ValueFunction<2>, grid: &Grid) -> Result<Vec<f64>> {
+    let land = landscape(value, grid);
+    anyhow::ensure!(land.failures == 0, "{} grid nodes failed", land.failures);
+    Ok(land.values)
+}
+
+/// Trains V_theta on the exact rollout targets over the training grid.
+pub fn train_value(
+    ds: &StableNode<2>,
+    demos: &[Trajectory],
+    settings: &ValueNetSettings,
+    progress: bool,
+) -> Result<ValueNetwork<2>> {
+    let ball = obstacle()?;
+    let exact = RolloutValue::new(ds, ball, exact_settings())?;
+    let (train, _) = value_grids(&display_grid(demos));
+    let started = std::time::Instant::now();
+    // The filter needs V_theta near {V = 0}; above one obstacle radius V is clipped (there the
+    // constraint grad V . (f + u) + alpha V >= 0 holds for any V > 0 with grad V = 0, so the
+    // filter is inactive either way), which spends the network's capacity on the boundary.
+    let ceiling = target_ceiling(&ball);
+    let targets: Vec<f64> = exact_on(&exact, &train)?
+        .into_iter()
+        .map(|v| v.min(ceiling))
+        .collect();
+    if progress {
+        eprintln!(
+            "  value targets: {} exact rollout values in {:.1} s",
+            targets.len(),
+            started.elapsed().as_secs_f64()
+        );
+    }
+    let fit = fit_value_network(&nodes(&train), &targets, settings, &mut |p| {
+        if progress && p.iteration % 1000 == 0 {
+            eprintln!("  value network: step {} loss {:.3e}", p.iteration, p.loss);
+        }
+    })?;
+    Ok(fit.network)
+}
+
+/// The clip level of the value targets: one obstacle radius.
+pub fn target_ceiling(ball: &geometry::Ball<2>) -> f64 {
+    ball.radius()
+}
+
+fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))
+}
+
+/// V_theta against the exact V on the held-out nodes (errors against the clipped exact V, the
+/// regression target; signs against the exact V itself).
+fn accuracy(learned: &[f64], exact: &[f64], ceiling: f64) -> Value {
+    let n = exact.len() as f64;
+    let errors: Vec<f64> = learned
+        .iter()
+        .zip(exact)
+        .map(|(a, b)| (a - b.min(ceiling)).abs())
+        .collect();
+    let agree = learned
+        .iter()
+        .zip(exact)
+        .filter(|(a, b)| (**a >= 0.0) == (**b >= 0.0))
+        .count();
+    let unsafe_count = exact.iter().filter(|v| **v < 0.0).count();
+    let false_safe = learned
+        .iter()
+        .zip(exact)
+        .filter(|(a, b)| **a >= 0.0 && **b < 0.0)
+        .count();
+    let false_unsafe = learned
+        .iter()
+        .zip(exact)
+        .filter(|(a, b)| **a < 0.0 && **b >= 0.0)
+        .count();
+    json!({
+        "held_out_nodes": exact.len(),
+        "max_abs_error_m": round9(errors.iter().fold(0.0f64, |m, e| m.max(*e))),
+        "mean_abs_error_m": round9(errors.iter().sum::<f64>() / n),
+        "sign_agreement": round9(agree as f64 / n),
+        "unsafe_nodes": unsafe_count,
+        "false_safe_nodes": false_safe,
+        "false_safe_rate": round9(false_safe as f64 / n),
+        "false_safe_rate_among_unsafe": round9(false_safe as f64 / unsafe_count.max(1) as f64),
+        "false_unsafe_nodes": false_unsafe,
+    })
+}
+
+/// The largest CLF residual grad V_L . x_dot + alpha_L V_L along a run (<= 0: the certified decay
+/// held) and the fraction of ticks whose constraints were infeasible.
+fn run_extras(ds: &StableNode<2>, trace: &Trace<2>) -> (f64, f64) {
+    let c = ds.certificate();
+    let mut worst = f64::NEG_INFINITY;
+    let mut infeasible = 0usize;
+    for s in &trace.samples {
+        let (v, g) = c.lyapunov_and_gradient(&s.state);
+        worst = worst.max(g.dot(&s.command) + c.decay_rate() * v);
+        if matches!(s.status, FilterStatus::Infeasible { .. }) {
+            infeasible += 1;
+        }
+    }
+    (worst, infeasible as f64 / trace.samples.len().max(1) as f64)
+}
+
+/// Writes `main_b.{png,svg}` and `node_filters.md`, or skips without the dataset.
+pub fn make(ctx: &super::Context<'_>) -> Result<Produced> {
+    let out = ctx.out;
+    let (demos, dt, file) = match demonstrations("JShape", ctx.source) {
+        Ok(d) => d,
+        Err(e) => {
+            let reason = format!("LASA JShape unavailable ({e:#}); panel (b) not regenerated");
+            eprintln!("      skipped: {reason}");
+            return Ok(Produced {
+                files: vec![],
+                results: json!({}),
+                skipped: Some(reason),
+            });
+        }
+    };
+    let node_settings = NodeSettings::default();
+    let value_settings = ValueNetSettings::default();
+    let mut files = Vec::new();
+    let (parameters, network) = if ctx.retrain {
+        eprintln!("      retraining the Neural ODE and the value network");
+        let fit = fit_stable_node(&demos, Vector2::zeros(), &node_settings, &mut |_| {})?;
+        let network = train_value(&fit.ds, &demos, &value_settings, true)?;
+        for (name, text) in [
+            ("main_b_node.json", serde_json::to_string(&fit.parameters)?),
+            (
+                "main_b_value.json",
+                serde_json::to_string(network.parameters())?,
+            ),
+        ] {
+            let path = out.join(name);
+            std::fs::write(&path, text + "\n")?;
+            files.push(path);
+        }
+        (fit.parameters, network)
+    } else {
+        let parameters: StableNodeParameters = read_json(&node_fixture())?;
+        let value: ValueNetworkParameters = read_json(&value_fixture())?;
+        (parameters, ValueNetwork::new(value)?)
+    };
+    let ds = StableNode::<2>::new(parameters)?;
+    let reproduction = evaluate(&ds, &demos, dt, 1e-3);
+    let ball = obstacle()?;
+    let exact = RolloutValue::new(&ds, ball, exact_settings())?;
+    let learned = LearnedValue::new(network);
+    let grid = display_grid(&demos);
+    let (_, held_out) = value_grids(&grid);
+    let exact_held = exact_on(&exact, &held_out)?;
+    let learned_held: Vec<f64> = nodes(&held_out)
+        .iter()
+        .map(|x| learned.evaluate(x).map(|v| v.value))
+        .collect::<Result<_, _>>()?;
+    let accuracy = accuracy(&learned_held, &exact_held, target_ceiling(&ball));
+    let learned_map: Vec<f64> = nodes(&grid)
+        .iter()
+        .map(|x| learned.evaluate(x).map(|v| v.value))
+        .collect::<Result<_, _>>()?;
+    let (mut background, zero) = raster(&grid, learned_map);
+    background.scale = target_ceiling(&ball);
+
+    // Initial conditions: the demonstration starts whose exact V(x0) < 0, the first three; and the
+    // first start with V(x0) >= 0, or else the held-out node nearest the first start with V >= 0.
+    let mut unsafe_starts = Vec::new();
+    let mut safe_start = None;
+    for d in &demos {
+        let x0 = d.positions[0];
+        if exact.evaluate(&x0)?.value < 0.0 {
+            if unsafe_starts.len() < 3 {
+                unsafe_starts.push(x0);
+            }
+        } else if safe_start.is_none() {
+            safe_start = Some(x0);
+        }
+    }
+    let first = demos[0].positions[0];
+    let safe_start = match safe_start {
+        Some(x) => x,
+        None => nodes(&held_out)
+            .into_iter()
+            .zip(&exact_held)
+            .filter(|(_, v)| **v >= 0.0)
+            .map(|(x, _)| x)
+            .min_by(|a, b| (a - first).norm().total_cmp(&(b - first).norm()))
+            .context("no held-out node is safe")?,
+    };
+    let mut starts = unsafe_starts.clone();
+    starts.push(safe_start);
+
+    let duration = 2.0 * dt * demos[0].positions.len() as f64;
+    let run = RunSettings {
+        step: 0.02,
+        duration,
+        goal_tolerance: 1e-3,
+        stop_at_goal: false,
+        stall_speed: 1e-4,
+    };
+    let stacked = StackedFilter::new(&ds, &learned, ball, GAINS)?;
+    let mut lines = Vec::new();
+    let mut markers = vec![attractor_marker(*ds.attractor())];
+    let mut per_start = Vec::new();
+    for (k, &x0) in starts.iter().enumerate() {
+        let (mut numbers, _) = compare_rollouts(
+            &ds,
+            &stacked,
+            &exact,
+            ball,
+            x0,
+            &run,
+            PALETTE[k % PALETTE.len()],
+            10,
+            &mut lines,
+            &mut markers,
+        )?;
+        numbers.insert(
+            "learned_value_at_start".into(),
+            json!(round9(learned.evaluate(&x0)?.value)),
+        );
+        per_start.push(numbers);
+    }
+    let figure = Figure {
+        size: (720, 760),
+        caption: "(b) Neural ODE on JShape, learned V: nominal (dashed), filtered (solid)".into(),
+        panels: vec![Panel::Map(MapPanel {
+            title: format!(
+                "learned V_theta, {{V_theta = 0}} in black (alpha_L = {} 1/s)",
+                ds.certificate().decay_rate()
+            ),
+            x: (grid.x_min, grid.x_max),
+            y: (grid.y_min, grid.y_max),
+            background: Some(background),
+            contour: zero,
+            obstacles: vec![circle((ball.centre().x, ball.centre().y), ball.radius())],
+            lines,
+            markers,
+        })],
+        arrangement: Arrangement::Row,
+    };
+    files.extend(save(&figure, out, "main_b")?);
+
+    // The filters on the same NODE from the same starts.
+    let last_layer = LastLayerFilter::new(
+        &ds,
+        &learned,
+        ball,
+        LastLayerSettings {
+            value_gain: GAINS.value_gain,
+            infeasible: InfeasiblePolicy::Priority,
+        },
+    )?;
+    let slack = LyapunovSlackFilter::new(
+        &ds,
+        &learned,
+        ball,
+        LyapunovSlackSettings {
+            value_gain: GAINS.value_gain,
+            lyapunov_gain: ds.certificate().decay_rate(),
+            slack_weight: 10.0,
+            infeasible: InfeasiblePolicy::Priority,
+        },
+    )?;
+    let nominal_filter = safety_qp::Nominal::new(&ds, ball);
+    let methods: [(&str, &dyn SafetyFilter<2>); 4] = [
+        ("nominal NODE (no filter)", &nominal_filter),
+        (
+            "last-layer projection (Eqs. node-clf, node-cbf)",
+            &last_layer,
+        ),
+        ("additive: CBF-on-V + CBF-on-h (stacked)", &stacked),
+        (
+            "additive: CBF-on-V + Lyapunov slack (Eq. qp-safety1)",
+            &slack,
+        ),
+    ];
+    let mut table = String::from(
+        "# Neural ODE filters: last-layer projection against the additive filters\n\n\
+         Generated by `cargo xtask reproduce-paper --only main-b`. The stable Neural ODE on LASA JShape, \
+         the learned value network V_theta as V in every filter, the obstacle of panel (b); runs from \
+         the four starts of panel (b) (RK4, 0.02 s, filter at every stage). Worst or mean over the \
+         starts as labelled. CLF residual: max of grad V_L . x_dot + alpha_L V_L along the run \
+         (<= 0: the certified decay held).\n\n\
+         | method | min h (mm) | goals reached | mean intervention rate | mean effort (mm) | max CLF residual | infeasible ticks |\n\
+         |---|---|---|---|---|---|---|\n",
+    );
+    let mut method_results = Vec::new();
+    for (name, filter) in methods {
+        let (mut min_h, mut reached, mut rate, mut effort) = (f64::INFINITY, 0, 0.0, 0.0);
+        let (mut clf, mut infeasible) = (f64::NEG_INFINITY, 0.0f64);
+        for &x0 in &starts {
+            let nominal = simulate(&ds, &nominal_filter, x0, &run)?;
+            let trace = simulate(&ds, filter, x0, &run)?;
+            let m = Metrics::of(&trace, &nominal, &METRICS);
+            min_h = min_h.min(m.min_safety);
+            reached += usize::from(m.goal_time.is_some());
+            rate += m.intervention_rate / starts.len() as f64;
+            effort += m.total_effort / starts.len() as f64;
+            let (c, i) = run_extras(&ds, &trace);
+            clf = clf.max(c);
+            infeasible = infeasible.max(i);
+        }
+        table.push_str(&format!(
+            "| {name} | {:.3} | {reached}/{} | {:.3} | {:.3} | {:.2e} | {:.1}% |\n",
+            min_h * 1e3,
+            starts.len(),
+            rate,
+            effort * 1e3,
+            clf,
+            100.0 * infeasible
+        ));
+        method_results.push(json!({
+            "method": name,
+            "min_h": round9(min_h),
+            "goals_reached": reached,
+            "mean_intervention_rate": round9(rate),
+            "mean_total_effort": round9(effort),
+            "max_clf_residual": round9(clf),
+            "max_infeasible_fraction": round9(infeasible),
+        }));
+    }
+    let table_path = out.join("node_filters.md");
+    std::fs::write(&table_path, &table)?;
+    files.push(table_path);
+
+    let results = json!({
+        "parameters": {
+            "dataset": "LASA JShape (mm converted to m)",
+            "file": Path::new(&file).file_name().map(|f| f.to_string_lossy().to_string()),
+            "weights": if ctx.retrain { "retrained (--retrain)" } else { "fixtures/models/node_jshape.json, fixtures/models/value_jshape.json" },
+            "node": {
+                "hidden": node_settings.hidden,
+                "decay_rate_alpha_l": node_settings.decay_rate,
+                "epsilon": node_settings.epsilon,
+                "smoothing": node_settings.smoothing,
+                "iterations": node_settings.iterations,
+                "learning_rate": node_settings.learning_rate,
+                "stride": node_settings.stride,
+                "seed": node_settings.seed,
+            },
+            "value_network": {
+                "hidden": value_settings.hidden,
+                "iterations": value_settings.iterations,
+                "learning_rate": value_settings.learning_rate,
+                "seed": value_settings.seed,
+                "training_grid": "40 x 40 nodes over the map",
+                "targets": "exact rollout V clipped at one obstacle radius",
+                "target_ceiling_m": target_ceiling(&ball),
+                "held_out_grid": "41 x 41 nodes inset by a third of a training cell",
+            },
+            "exact_value": "rollout V through the NODE (DOPRI5 rtol 1e-6, atol 1e-9 m, variational equation), Lyapunov-level horizon with l = min V_L on the 1 mm sphere, h_eta cap",
+            "terminal_level_l": round9(exact_horizon_level(&ds)?),
+            "obstacle": ball_json(&ball),
+            "filter": "stacked CBF-on-V + CBF-on-h with V = V_theta",
+            "value_gain_alpha_v": GAINS.value_gain,
+            "safety_gain_alpha_h": GAINS.safety_gain,
+            "run": run_json(&run),
+            "grid": {"x_min": round9(grid.x_min), "x_max": round9(grid.x_max), "y_min": round9(grid.y_min), "y_max": round9(grid.y_max), "nx": grid.nx, "ny": grid.ny},
+        },
+        "reproduction": {
+            "velocity_error_m_per_s": round9(reproduction.velocity_error),
+            "rmse_m": round9(reproduction.rmse),
+            "dtw_m": round9(reproduction.dtw),
+            "converged": reproduction.converged,
+            "worst_final_distance_m": round9(reproduction.worst_final_distance),
+        },
+        "value_network_accuracy": accuracy,
+        "starts": per_start,
+        "filters": method_results,
+        "h_at_starts": starts.iter().map(|x| round9(ball.value(x))).collect::<Vec<_>>(),
+    });
+    Ok(Produced {
+        files,
+        results,
+        skipped: None,
+    })
+}
+
+fn exact_horizon_level(ds: &StableNode<2>) -> Result<f64> {
+    Ok(exact_settings()
+        .horizon
+        .bind(ds.certificate())?
+        .terminal_level())
+}
