@@ -85,14 +85,26 @@ pub(crate) fn prepare(
     let mut xs = Vec::new();
     let mut vs = Vec::new();
     for d in demonstrations {
-        let n = d.positions.len().min(d.velocities.len());
+        // Every sample is checked, also those the stride skips.
+        if d.positions.len() != d.velocities.len() {
+            return Err(Error::InvalidSetting {
+                what: "demonstration",
+                reason: "positions and velocities differ in length",
+            });
+        }
+        if !d
+            .positions
+            .iter()
+            .chain(&d.velocities)
+            .all(|p| p.iter().all(|c| c.is_finite()))
+        {
+            return Err(Error::NotFinite {
+                what: "demonstration sample",
+            });
+        }
+        let n = d.positions.len();
         for i in (0..n.saturating_sub(1)).step_by(stride.max(1)) {
             let (x, v) = (d.positions[i], d.velocities[i]);
-            if !(x.iter().chain(v.iter()).all(|c| c.is_finite())) {
-                return Err(Error::NotFinite {
-                    what: "demonstration sample",
-                });
-            }
             xs.push(x - attractor);
             vs.push(v);
         }

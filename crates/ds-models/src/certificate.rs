@@ -299,7 +299,8 @@ impl<const N: usize> StabilityCertificate<N> {
         let quadratic = self.c1 * eta * eta;
         match &self.form {
             Form::Quadratic { .. } => quadratic,
-            Form::Learned(function) => function.sphere_minimum(eta).max(quadratic),
+            // Lowered by a relative 1e-9 for the rounding of V_L itself.
+            Form::Learned(function) => function.sphere_minimum(eta).max(quadratic * (1.0 - 1e-9)),
         }
     }
 

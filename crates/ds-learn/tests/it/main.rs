@@ -15,6 +15,8 @@ use nalgebra::{Matrix2, Vector2};
 use reach_value::{Horizon, HorizonRule, RolloutSettings, RolloutValue, ValueFunction};
 use std::path::PathBuf;
 
+mod node;
+
 fn data_dir() -> PathBuf {
     std::env::var_os("DSREACH_DATA_DIR")
         .map(PathBuf::from)

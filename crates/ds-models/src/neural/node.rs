@@ -127,7 +127,7 @@ impl<const N: usize> LyapunovFunction<N> for NodeLyapunov<N> {
             }
             best = best.min(fc).min(fd);
         }
-        (best * (1.0 - 1e-9)).max(quadratic)
+        (best * (1.0 - 1e-9)).max(quadratic * (1.0 - 1e-9))
     }
 }
 

@@ -3,6 +3,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 mod lpv;
+mod neural;
 
 use ds_models::{
     matrix_exponential, DynamicalSystem, Error, Flow, LinearDs, SpiralDs, SpiralSettings,

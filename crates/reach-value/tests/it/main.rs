@@ -6,5 +6,6 @@
 mod common;
 mod gradient;
 mod invariance;
+mod neural;
 mod settings;
 mod value;

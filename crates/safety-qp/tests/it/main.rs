@@ -6,4 +6,5 @@
 mod alloc;
 mod clarabel;
 mod filters;
+mod last_layer;
 mod modulation;
