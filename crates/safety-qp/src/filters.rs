@@ -371,7 +371,7 @@ where
         check_state(x)?;
         let f = self.ds.velocity(x);
         let v = self.value.evaluate(x)?;
-        let cert = self.ds.certificate();
+        let (lyapunov, lyapunov_gradient) = self.ds.certificate().lyapunov_and_gradient(x);
         let rows = lyapunov_slack_rows(
             &f,
             &Barrier {
@@ -379,8 +379,8 @@ where
                 gradient: v.gradient,
                 gain: self.settings.value_gain,
             },
-            cert.lyapunov(x),
-            &cert.lyapunov_gradient(x),
+            lyapunov,
+            &lyapunov_gradient,
             self.settings.lyapunov_gain,
         );
         let solved = solve_with_policy(

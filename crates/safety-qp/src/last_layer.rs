@@ -105,7 +105,7 @@ fn solve_rows<const N: usize>(rows: &[Row<N>], phi: &[f64]) -> Option<[f64; 2]> 
     let g01 = gram[0][1];
     let satisfied = |lambda: [f64; 2]| {
         rows.iter().take(m).enumerate().all(|(i, r)| {
-            let mut lhs = 0.0;
+            let (mut lhs, mut size) = (0.0, 1.0 + r.bound.abs());
             for (j, l) in lambda.iter().enumerate().take(m) {
                 let gij = match (i, j) {
                     (0, 0) => gram[0][0],
@@ -113,8 +113,11 @@ fn solve_rows<const N: usize>(rows: &[Row<N>], phi: &[f64]) -> Option<[f64; 2]> 
                     _ => g01,
                 };
                 lhs += l * gij;
+                size += (l * gij).abs();
             }
-            lhs >= r.bound - 1e-10 * (1.0 + r.bound.abs())
+            // Relative to the size of the terms, so that ill-conditioned but feasible corners
+            // (nearly opposite rows) are accepted, as in `solve_small`.
+            lhs >= r.bound - 1e-10 * size
         })
     };
     let mut candidates: [Option<[f64; 2]>; 4] = [Some([0.0, 0.0]), None, None, None];
@@ -154,12 +157,12 @@ where
         check_state(x)?;
         let node = self.node;
         let mut features = [0.0; MAX_WIDTH];
-        let width = node.last_layer(x, &mut features).inputs;
-        let phi = &features[..width];
+        let terms = node.last_layer_terms(x, &mut features);
+        let phi = &features[..terms.layer.inputs];
         let s = node.parameters().scale;
-        let unconstrained = node.nominal_velocity(x);
-        let f = node.velocity(x);
-        let (vl, grad_vl) = node.certificate().lyapunov_and_gradient(x);
+        let unconstrained = terms.nominal;
+        let f = terms.velocity;
+        let (vl, grad_vl) = (terms.lyapunov, terms.lyapunov_gradient);
         let alpha_l = node.certificate().decay_rate();
         let v = self.value.evaluate(x)?;
         // Rows on dtheta: x_dot = f^ + s dtheta phi.

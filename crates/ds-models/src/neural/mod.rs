@@ -11,7 +11,7 @@
 mod node;
 mod real;
 
-pub use node::{NodeLyapunov, StableNode, StableNodeParameters};
+pub use node::{LastLayerTerms, NodeLyapunov, StableNode, StableNodeParameters};
 pub use real::{Dual, Real};
 
 use crate::Error;
@@ -46,12 +46,14 @@ impl Activation {
                 (t, d, -2.0 * t * d)
             }
             Self::Softplus => {
-                let s = if z > 0.0 {
-                    z + (-z).exp().ln_1p()
+                // One exponential: e = exp(-|z|) <= 1.
+                let e = (-z.abs()).exp();
+                let s = z.max(0.0) + e.ln_1p();
+                let p = if z >= 0.0 {
+                    1.0 / (1.0 + e)
                 } else {
-                    z.exp().ln_1p()
+                    e / (1.0 + e)
                 };
-                let p = 1.0 / (1.0 + (-z).exp());
                 (s, p, p * (1.0 - p))
             }
         }

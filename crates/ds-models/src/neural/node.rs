@@ -252,8 +252,45 @@ impl<const N: usize> StableNode<N> {
     /// The projected velocity f~ at a normalised state.
     #[inline]
     fn velocity_normalised<T: Real>(&self, xt: &[T; N]) -> [T; N] {
-        let (mut f, _) = self.nominal_normalised(xt);
+        let (f, _) = self.nominal_normalised(xt);
         let (v, g) = self.lyapunov.normalised(xt);
+        self.project(f, v, &g)
+    }
+
+    /// f^(x), the nominal network's velocity before the stabilising projection (state units per
+    /// second): the unconstrained DS of Eq. node-clf.
+    pub fn nominal_velocity(&self, x: &SVector<f64, N>) -> SVector<f64, N> {
+        SVector::from(self.nominal_normalised(&self.normalise(x)).0) * self.parameters.scale
+    }
+
+    /// Everything the last-layer projection (paper, Eqs. node-clf, node-cbf) needs at x, from one
+    /// pass of each network: f^(x), the stable velocity f(x), V_L and grad V_L, and the features
+    /// phi(x) of the last layer, written to `features[..width]`, with f^(x) = s W_K phi(x) (the
+    /// DS is linear in its last-layer weights W_K; the bias cancels in net(x~) - net(0)).
+    pub fn last_layer_terms(
+        &self,
+        x: &SVector<f64, N>,
+        features: &mut [f64; MAX_WIDTH],
+    ) -> LastLayerTerms<'_, N> {
+        let xt = self.normalise(x);
+        let (fhat, phi) = self.nominal_normalised(&xt);
+        *features = phi;
+        let (v, g) = self.lyapunov.normalised(&xt);
+        let f = self.project(fhat, v, &g);
+        let s = self.parameters.scale;
+        let layers = &self.parameters.nominal.layers;
+        LastLayerTerms {
+            nominal: SVector::from(fhat) * s,
+            velocity: SVector::from(f) * s,
+            lyapunov: v,
+            lyapunov_gradient: SVector::from(g) / s,
+            layer: &layers[layers.len() - 1],
+        }
+    }
+
+    /// f~ = f^ - grad V_L ReLU(grad V_L . f^ + alpha_L V_L) / ||grad V_L||^2 (normalised frame).
+    #[inline]
+    fn project<T: Real>(&self, mut f: [T; N], v: T, g: &[T; N]) -> [T; N] {
         let mut q = v * self.parameters.decay_rate;
         let mut g2 = T::constant(0.0);
         for k in 0..N {
@@ -268,22 +305,21 @@ impl<const N: usize> StableNode<N> {
         }
         f
     }
+}
 
-    /// f^(x), the nominal network's velocity before the stabilising projection (state units per
-    /// second): the unconstrained DS of Eq. node-clf.
-    pub fn nominal_velocity(&self, x: &SVector<f64, N>) -> SVector<f64, N> {
-        SVector::from(self.nominal_normalised(&self.normalise(x)).0) * self.parameters.scale
-    }
-
-    /// The last layer of the nominal network: W_K (N rows) and the features phi(x) it multiplies,
-    /// written to `features[..width]` (the width is returned), with f^(x) = s W_K phi(x). The
-    /// DS's affine dependence on its last-layer parameters (paper, Eqs. node-clf, node-cbf).
-    pub fn last_layer(&self, x: &SVector<f64, N>, features: &mut [f64; MAX_WIDTH]) -> &Dense {
-        let (_, phi) = self.nominal_normalised(&self.normalise(x));
-        *features = phi;
-        let layers = &self.parameters.nominal.layers;
-        &layers[layers.len() - 1]
-    }
+/// What [`StableNode::last_layer_terms`] returns (state units; V_L dimensionless).
+#[derive(Clone, Copy, Debug)]
+pub struct LastLayerTerms<'a, const N: usize> {
+    /// f^(x), the unprojected nominal network (state units per second).
+    pub nominal: SVector<f64, N>,
+    /// f(x), the stable NODE's velocity.
+    pub velocity: SVector<f64, N>,
+    /// V_L(x).
+    pub lyapunov: f64,
+    /// grad V_L(x).
+    pub lyapunov_gradient: SVector<f64, N>,
+    /// The last layer (W_K: N rows, `inputs` = the feature width).
+    pub layer: &'a Dense,
 }
 
 impl<const N: usize> DynamicalSystem<N> for StableNode<N> {
