@@ -152,3 +152,51 @@ pub fn fit_value_network<const N: usize>(
     .map_err(Error::Uncertified)?;
     Ok(ValueNetFit { network, loss })
 }
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+    use nalgebra::Vector2;
+
+    /// The trainer's forward pass (tape, batched) equals the exported network's inference at the
+    /// training states, and the exported normalisation maps the targets back.
+    #[test]
+    fn training_forward_equals_inference() {
+        let states: Vec<Vector2<f64>> = (0..40)
+            .map(|k| Vector2::new((k as f64 * 0.7).sin(), (k as f64 * 1.3).cos()) * 2.0)
+            .collect();
+        let targets: Vec<f64> = states.iter().map(|x| x.norm() - 1.0).collect();
+        let settings = ValueNetSettings {
+            hidden: 8,
+            iterations: 50,
+            ..ValueNetSettings::default()
+        };
+        let fit = fit_value_network(&states, &targets, &settings, &mut |_| {}).unwrap();
+        let p = fit.network.parameters();
+        let mut params = Vec::new();
+        for layer in &p.network.layers {
+            params.push(DMatrix::from_row_slice(
+                layer.outputs,
+                layer.inputs,
+                &layer.weights,
+            ));
+            params.push(DMatrix::from_column_slice(layer.outputs, 1, &layer.bias));
+        }
+        let mut tape = Tape::new();
+        let vars: Vec<Var> = params.iter().map(|m| tape.leaf(m.clone())).collect();
+        let x = DMatrix::from_fn(2, states.len(), |r, c| {
+            (states[c][r] - p.centre[r]) / p.scale
+        });
+        let xv = tape.leaf(x);
+        let out = mlp(&mut tape, &vars, Activation::Tanh, xv);
+        let mut sq = 0.0;
+        for (c, s) in states.iter().enumerate() {
+            let trained = tape.value(out)[(0, c)] * p.output_scale;
+            let (inferred, _) = fit.network.value_and_gradient(s);
+            assert!((trained - inferred).abs() <= 1e-12 * (1.0 + inferred.abs()));
+            sq += ((trained - targets[c]) / p.output_scale).powi(2);
+        }
+        assert!((sq / states.len() as f64 - fit.loss).abs() <= 1e-12);
+    }
+}
