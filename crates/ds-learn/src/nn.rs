@@ -142,6 +142,12 @@ pub(crate) fn export_icnn(params: &[DMatrix<f64>]) -> IcnnParameters {
     }
 }
 
+/// The learning-rate factor at step `it` of `total`: a cosine from 1 down to 1%.
+pub(crate) fn cosine_schedule(it: usize, total: usize) -> f64 {
+    let t = it as f64 / total.max(1) as f64;
+    0.01 + 0.99 * 0.5 * (1.0 + (std::f64::consts::PI * t).cos())
+}
+
 /// Adam (Kingma and Ba 2015) with the usual defaults beta1 = 0.9, beta2 = 0.999, eps = 1e-8.
 #[derive(Debug)]
 pub(crate) struct Adam {

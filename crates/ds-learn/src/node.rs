@@ -1,7 +1,9 @@
 //! Training the stable Neural ODE (paper, Sec. "Neural ODE"; Manek and Kolter 2019) by velocity
 //! matching on demonstrations.
 
-use crate::nn::{export_icnn, export_mlp, icnn, init_icnn, init_mlp, mlp, project_icnn, Adam};
+use crate::nn::{
+    cosine_schedule, export_icnn, export_mlp, icnn, init_icnn, init_mlp, mlp, project_icnn, Adam,
+};
 use crate::rng::SplitMix64;
 use crate::tape::{Map, Tape, Var};
 use crate::{Error, Trajectory};
@@ -290,9 +292,7 @@ pub fn fit_stable_node(
         }
         let grads = tape.gradients(l);
         let g: Vec<DMatrix<f64>> = vars.iter().map(|v| grads[v.index()].clone()).collect();
-        let progress_t = it as f64 / settings.iterations as f64;
-        let factor = 0.01 + 0.99 * 0.5 * (1.0 + (std::f64::consts::PI * progress_t).cos());
-        adam.update(&mut all, &g, factor);
+        adam.update(&mut all, &g, cosine_schedule(it, settings.iterations));
         let (nominal, icnn) = all.split_at_mut(split);
         project_icnn(icnn);
         params.nominal = nominal.to_vec();

@@ -1,7 +1,7 @@
 //! Regressing the value network V_theta on rollout targets (paper, Sec. "Neural ODE": "We learn it
 //! with an MLP V_theta regressed on rollout targets {x0, min_tau h(phi_tau(x0))}").
 
-use crate::nn::{export_mlp, init_mlp, mlp, Adam};
+use crate::nn::{cosine_schedule, export_mlp, init_mlp, mlp, Adam};
 use crate::rng::SplitMix64;
 use crate::tape::{Tape, Var};
 use crate::Error;
@@ -131,9 +131,7 @@ pub fn fit_value_network<const N: usize>(
         }
         let grads = tape.gradients(l);
         let g: Vec<DMatrix<f64>> = vars.iter().map(|v| grads[v.index()].clone()).collect();
-        let t = it as f64 / settings.iterations as f64;
-        let factor = 0.01 + 0.99 * 0.5 * (1.0 + (std::f64::consts::PI * t).cos());
-        adam.update(&mut params, &g, factor);
+        adam.update(&mut params, &g, cosine_schedule(it, settings.iterations));
         if (it + 1) % 100 == 0 {
             progress(ValueNetProgress {
                 iteration: it + 1,

@@ -10,13 +10,13 @@
 
 use super::main_c::obstacle;
 use super::scenario::{
-    attractor_marker, ball_json, compare_rollouts, raster, round9, run_json, METRICS,
+    attractor_marker, ball_json, compare_rollouts, demonstration_grid, demonstration_run,
+    demonstrations_or_skip, grid_json, raster, round9, run_json, METRICS,
 };
 use super::Produced;
-use crate::learn::demonstrations;
 use crate::plot::{circle, save, Arrangement, Figure, MapPanel, Panel, PALETTE};
 use anyhow::{Context as _, Result};
-use closed_loop::{simulate, Metrics, RunSettings, Trace};
+use closed_loop::{simulate, Metrics, Trace};
 use ds_learn::evaluation::evaluate;
 use ds_learn::{fit_stable_node, fit_value_network, NodeSettings, Trajectory, ValueNetSettings};
 use ds_models::neural::{ValueNetwork, ValueNetworkParameters};
@@ -62,27 +62,6 @@ pub fn exact_settings() -> RolloutSettings {
         absolute_tolerance: 1e-9,
         samples_per_step: 2,
         ..RolloutSettings::default()
-    }
-}
-
-/// The map of the panel: the demonstrations' bounding box padded by 15%, 61 x 61 nodes.
-fn display_grid(demos: &[Trajectory]) -> Grid {
-    let (mut lo, mut hi) = (
-        Vector2::repeat(f64::INFINITY),
-        Vector2::repeat(f64::NEG_INFINITY),
-    );
-    for p in demos.iter().flat_map(|d| &d.positions) {
-        lo = lo.inf(p);
-        hi = hi.sup(p);
-    }
-    let pad = 0.15 * (hi - lo).max();
-    Grid {
-        x_min: lo.x - pad,
-        x_max: hi.x + pad,
-        y_min: lo.y - pad,
-        y_max: hi.y + pad,
-        nx: 61,
-        ny: 61,
     }
 }
 
@@ -136,7 +115,7 @@ pub fn train_value(
 ) -> Result<ValueNetwork<2>> {
     let ball = obstacle()?;
     let exact = RolloutValue::new(ds, ball, exact_settings())?;
-    let (train, _) = value_grids(&display_grid(demos));
+    let (train, _) = value_grids(&demonstration_grid(demos));
     let started = std::time::Instant::now();
     // The filter needs V_theta near {V = 0}; above one obstacle radius V is clipped (there the
     // constraint grad V . (f + u) + alpha V >= 0 holds for any V > 0 with grad V = 0, so the
@@ -229,17 +208,9 @@ fn run_extras(ds: &StableNode<2>, trace: &Trace<2>) -> (f64, f64) {
 /// Writes `main_b.{png,svg}` and `node_filters.md`, or skips without the dataset.
 pub fn make(ctx: &super::Context<'_>) -> Result<Produced> {
     let out = ctx.out;
-    let (demos, dt, file) = match demonstrations("JShape", ctx.source) {
+    let (demos, dt, file) = match demonstrations_or_skip("JShape", ctx.source, "(b)") {
         Ok(d) => d,
-        Err(e) => {
-            let reason = format!("LASA JShape unavailable ({e:#}); panel (b) not regenerated");
-            eprintln!("      skipped: {reason}");
-            return Ok(Produced {
-                files: vec![],
-                results: json!({}),
-                skipped: Some(reason),
-            });
-        }
+        Err(skipped) => return Ok(skipped),
     };
     let node_settings = NodeSettings::default();
     let value_settings = ValueNetSettings::default();
@@ -270,7 +241,7 @@ pub fn make(ctx: &super::Context<'_>) -> Result<Produced> {
     let ball = obstacle()?;
     let exact = RolloutValue::new(&ds, ball, exact_settings())?;
     let learned = LearnedValue::new(network);
-    let grid = display_grid(&demos);
+    let grid = demonstration_grid(&demos);
     let (_, held_out) = value_grids(&grid);
     let exact_held = exact_on(&exact, &held_out)?;
     let learned_held: Vec<f64> = nodes(&held_out)
@@ -313,14 +284,7 @@ pub fn make(ctx: &super::Context<'_>) -> Result<Produced> {
     let mut starts = unsafe_starts.clone();
     starts.push(safe_start);
 
-    let duration = 2.0 * dt * demos[0].positions.len() as f64;
-    let run = RunSettings {
-        step: 0.02,
-        duration,
-        goal_tolerance: 1e-3,
-        stop_at_goal: false,
-        stall_speed: 1e-4,
-    };
+    let run = demonstration_run(dt, demos[0].positions.len());
     let stacked = StackedFilter::new(&ds, &learned, ball, GAINS)?;
     let mut lines = Vec::new();
     let mut markers = vec![attractor_marker(*ds.attractor())];
@@ -479,7 +443,7 @@ pub fn make(ctx: &super::Context<'_>) -> Result<Produced> {
             "value_gain_alpha_v": GAINS.value_gain,
             "safety_gain_alpha_h": GAINS.safety_gain,
             "run": run_json(&run),
-            "grid": {"x_min": round9(grid.x_min), "x_max": round9(grid.x_max), "y_min": round9(grid.y_min), "y_max": round9(grid.y_max), "nx": grid.nx, "ny": grid.ny},
+            "grid": grid_json(&grid),
         },
         "reproduction": {
             "velocity_error_m_per_s": round9(reproduction.velocity_error),

@@ -4,18 +4,17 @@
 //! the output is skipped with a message.
 
 use super::scenario::{
-    attractor_marker, ball_json, compare_rollouts, round9, run_json, value_raster,
+    attractor_marker, ball_json, compare_rollouts, demonstration_grid, demonstration_run,
+    demonstrations_or_skip, grid_json, round9, run_json, value_raster,
 };
 use super::Produced;
-use crate::learn::demonstrations;
 use crate::plot::{circle, save, Arrangement, Figure, MapPanel, Panel, PALETTE};
 use anyhow::Result;
-use closed_loop::RunSettings;
 use ds_learn::{fit_lpvds, LpvSettings};
 use ds_models::DynamicalSystem;
 use geometry::Ball;
 use nalgebra::Vector2;
-use reach_value::{Grid, Horizon, HorizonRule, RolloutSettings, RolloutValue};
+use reach_value::{Horizon, HorizonRule, RolloutSettings, RolloutValue};
 use safety_qp::{InfeasiblePolicy, StackedFilter, StackedSettings};
 use serde_json::json;
 use std::path::Path;
@@ -34,17 +33,9 @@ pub fn obstacle() -> Result<Ball<2>> {
 /// Writes `main_c.{png,svg}`, or skips when the dataset cannot be had.
 pub fn make(ctx: &super::Context<'_>) -> Result<Produced> {
     let out = ctx.out;
-    let (demos, dt, file) = match demonstrations("JShape", ctx.source) {
+    let (demos, dt, file) = match demonstrations_or_skip("JShape", ctx.source, "(c)") {
         Ok(d) => d,
-        Err(e) => {
-            let reason = format!("LASA JShape unavailable ({e:#}); panel (c) not regenerated");
-            eprintln!("      skipped: {reason}");
-            return Ok(Produced {
-                files: vec![],
-                results: json!({}),
-                skipped: Some(reason),
-            });
-        }
+        Err(skipped) => return Ok(skipped),
     };
     let settings = LpvSettings::default();
     let fit = fit_lpvds(&demos, Vector2::zeros(), &settings, &mut |_| {})?;
@@ -59,31 +50,8 @@ pub fn make(ctx: &super::Context<'_>) -> Result<Produced> {
     };
     let value = RolloutValue::new(ds, ball, value_settings)?;
     let filter = StackedFilter::new(ds, &value, ball, GAINS)?;
-    let duration = 2.0 * dt * demos[0].positions.len() as f64;
-    let run = RunSettings {
-        step: 0.02,
-        duration,
-        goal_tolerance: 1e-3,
-        stop_at_goal: false,
-        stall_speed: 1e-4,
-    };
-    let (mut lo, mut hi) = (
-        Vector2::repeat(f64::INFINITY),
-        Vector2::repeat(f64::NEG_INFINITY),
-    );
-    for p in demos.iter().flat_map(|d| &d.positions) {
-        lo = lo.inf(p);
-        hi = hi.sup(p);
-    }
-    let pad = 0.15 * (hi - lo).max();
-    let grid = Grid {
-        x_min: lo.x - pad,
-        x_max: hi.x + pad,
-        y_min: lo.y - pad,
-        y_max: hi.y + pad,
-        nx: 61,
-        ny: 61,
-    };
+    let run = demonstration_run(dt, demos[0].positions.len());
+    let grid = demonstration_grid(&demos);
     let (mut raster, zero) = value_raster(&value, &grid)?;
     // Saturate the colours at four obstacle radii so the unsafe band shows.
     raster.scale = 4.0 * ball.radius();
@@ -149,7 +117,7 @@ pub fn make(ctx: &super::Context<'_>) -> Result<Produced> {
             "value_gain_alpha_v": GAINS.value_gain,
             "safety_gain_alpha_h": GAINS.safety_gain,
             "run": run_json(&run),
-            "grid": {"x_min": round9(grid.x_min), "x_max": round9(grid.x_max), "y_min": round9(grid.y_min), "y_max": round9(grid.y_max), "nx": grid.nx, "ny": grid.ny},
+            "grid": grid_json(&grid),
         },
         "starts": per_start,
     });

@@ -12,6 +12,8 @@ use reach_value::{landscape, Grid, ValueFunction};
 use safety_qp::{Nominal, SafetyFilter};
 use serde_json::{json, Map, Value};
 
+use super::Produced;
+
 /// The spiral of the analytical figures: sigma = 0.5 1/s, omega = 2 rad/s, x* = 0.
 pub fn spiral_settings() -> SpiralSettings {
     SpiralSettings {
@@ -192,4 +194,60 @@ pub fn compare_rollouts(
         Value::Object(map) => Ok((map, m)),
         _ => Err(anyhow!("per-start numbers are not a JSON object")),
     }
+}
+
+/// The demonstrations of a LASA shape for a panel, or the `Produced` that skips the panel with a
+/// message when the dataset cannot be had.
+pub fn demonstrations_or_skip(
+    shape: &str,
+    source: &datasets::Source,
+    panel: &str,
+) -> std::result::Result<(Vec<ds_learn::Trajectory>, f64, String), Produced> {
+    crate::learn::demonstrations(shape, source).map_err(|e| {
+        let reason = format!("LASA {shape} unavailable ({e:#}); panel {panel} not regenerated");
+        eprintln!("      skipped: {reason}");
+        Produced {
+            files: vec![],
+            results: json!({}),
+            skipped: Some(reason),
+        }
+    })
+}
+
+/// The map of a LASA panel: the demonstrations' bounding box padded by 15%, 61 x 61 nodes.
+pub fn demonstration_grid(demos: &[ds_learn::Trajectory]) -> Grid {
+    let (mut lo, mut hi) = (
+        Vector2::repeat(f64::INFINITY),
+        Vector2::repeat(f64::NEG_INFINITY),
+    );
+    for p in demos.iter().flat_map(|d| &d.positions) {
+        lo = lo.inf(p);
+        hi = hi.sup(p);
+    }
+    let pad = 0.15 * (hi - lo).max();
+    Grid {
+        x_min: lo.x - pad,
+        x_max: hi.x + pad,
+        y_min: lo.y - pad,
+        y_max: hi.y + pad,
+        nx: 61,
+        ny: 61,
+    }
+}
+
+/// The closed-loop runs of a LASA panel: RK4 at 0.02 s for twice the demonstration's duration,
+/// goal 1 mm, stall below 0.1 mm/s.
+pub fn demonstration_run(dt: f64, samples: usize) -> RunSettings {
+    RunSettings {
+        step: 0.02,
+        duration: 2.0 * dt * samples as f64,
+        goal_tolerance: 1e-3,
+        stop_at_goal: false,
+        stall_speed: 1e-4,
+    }
+}
+
+/// The grid of a panel as JSON.
+pub fn grid_json(grid: &Grid) -> Value {
+    json!({"x_min": round9(grid.x_min), "x_max": round9(grid.x_max), "y_min": round9(grid.y_min), "y_max": round9(grid.y_max), "nx": grid.nx, "ny": grid.ny})
 }
