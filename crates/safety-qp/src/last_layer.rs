@@ -34,6 +34,11 @@ pub struct LastLayerSettings {
 /// command equals a velocity-space minimum-norm filter with a hard CLF row and the CBF row (both
 /// asserted in the tests). `nominal` in the outcome is the stable NODE's velocity f(x), so that
 /// intervention metrics compare with the additive filters.
+///
+/// Like [`crate::CbfOnV`], whose only barrier is V, it only drives V up towards 0 from a state
+/// with V < 0 and can collide from there (MATH-NOTES, "Filters"); it keeps the certified decay
+/// exactly where the stacked filter (which adds CBF-on-h) does not. `docs/paper/node_filters.md`
+/// compares them on JShape.
 pub struct LastLayerFilter<'a, const N: usize, V, S> {
     node: &'a StableNode<N>,
     value: V,
