@@ -175,7 +175,7 @@ impl Mlp {
     /// Checks the shapes (each layer's inputs are the previous one's outputs, widths at most
     /// [`MAX_WIDTH`], at most [`MAX_LAYERS`] layers) and that every weight is finite.
     pub fn new(parameters: MlpParameters) -> Result<Self, Error> {
-        check_chain("MLP", &parameters.layers, |_| true)?;
+        check_chain("MLP", &parameters.layers)?;
         Ok(Self { parameters })
     }
 
@@ -224,15 +224,27 @@ impl Mlp {
         layers[layers.len() - 1].accumulate(&a[..width], out);
     }
 
-    /// y(x) into `out` (length [`Mlp::outputs`]). Does not allocate.
-    pub fn forward(&self, x: &[f64], out: &mut [f64]) {
+    /// y(x) into `out`: `x` of length [`Mlp::inputs`], `out` of length [`Mlp::outputs`] (else
+    /// [`Error::NetworkShape`]). Does not allocate.
+    pub fn forward(&self, x: &[f64], out: &mut [f64]) -> Result<(), Error> {
+        check_lengths("MLP input", x.len(), self.inputs())?;
+        check_lengths("MLP output", out.len(), self.outputs())?;
         let mut features = [0.0; MAX_WIDTH];
         self.forward_with_features(x, out, &mut features);
+        Ok(())
     }
 
-    /// For a network with one output: y(x), and grad_x y into `gradient` (length
-    /// [`Mlp::inputs`]) by one reverse pass. Does not allocate.
-    pub fn value_and_gradient(&self, x: &[f64], gradient: &mut [f64]) -> f64 {
+    /// For a network with one output: y(x), and grad_x y into `gradient`, both slices of length
+    /// [`Mlp::inputs`] (else [`Error::NetworkShape`]), by one reverse pass. Does not allocate.
+    pub fn value_and_gradient(&self, x: &[f64], gradient: &mut [f64]) -> Result<f64, Error> {
+        check_lengths("MLP input", x.len(), self.inputs())?;
+        check_lengths("MLP gradient", gradient.len(), self.inputs())?;
+        check_lengths("MLP output", 1, self.outputs())?;
+        Ok(self.value_and_gradient_unchecked(x, gradient))
+    }
+
+    /// [`Mlp::value_and_gradient`] for callers that validated the lengths.
+    pub(crate) fn value_and_gradient_unchecked(&self, x: &[f64], gradient: &mut [f64]) -> f64 {
         let layers = &self.parameters.layers;
         let depth = layers.len();
         // Pre-activation slopes of each hidden layer.
@@ -356,9 +368,9 @@ impl Icnn {
 
     /// g(x), and grad_x g into `gradient[..inputs]`, by a forward and an explicit reverse pass.
     /// Generic over the scalar so that a [`Dual`] pass differentiates the gradient itself (the
-    /// Hessian-vector products the Neural ODE's Jacobian needs).
+    /// Hessian-vector products the Neural ODE's Jacobian needs). The caller validated the lengths.
     #[inline]
-    pub fn value_and_gradient_generic<T: Real>(&self, x: &[T], gradient: &mut [T]) -> T {
+    pub(crate) fn value_and_gradient_generic<T: Real>(&self, x: &[T], gradient: &mut [T]) -> T {
         let p = &self.parameters;
         let depth = p.passthrough.len();
         let sigma = Activation::Softplus;
@@ -406,17 +418,27 @@ impl Icnn {
         g
     }
 
-    /// g(x) and grad g(x) in `f64`.
-    pub fn value_and_gradient(&self, x: &[f64], gradient: &mut [f64]) -> f64 {
-        self.value_and_gradient_generic(x, gradient)
+    /// g(x) and grad g(x) in `f64`; both slices of length [`Icnn::inputs`] (else
+    /// [`Error::NetworkShape`]). Does not allocate.
+    pub fn value_and_gradient(&self, x: &[f64], gradient: &mut [f64]) -> Result<f64, Error> {
+        check_lengths("ICNN input", x.len(), self.inputs())?;
+        check_lengths("ICNN gradient", gradient.len(), self.inputs())?;
+        Ok(self.value_and_gradient_generic(x, gradient))
     }
 }
 
-fn check_chain(
-    what: &'static str,
-    layers: &[Dense],
-    with_bias: impl Fn(usize) -> bool,
-) -> Result<(), Error> {
+fn check_lengths(what: &'static str, found: usize, expected: usize) -> Result<(), Error> {
+    if found == expected {
+        Ok(())
+    } else {
+        Err(Error::NetworkShape {
+            what,
+            detail: format!("{found} entries, the network has {expected}"),
+        })
+    }
+}
+
+fn check_chain(what: &'static str, layers: &[Dense]) -> Result<(), Error> {
     if layers.is_empty() || layers.len() > MAX_LAYERS {
         return Err(Error::NetworkShape {
             what,
@@ -424,7 +446,7 @@ fn check_chain(
         });
     }
     for (k, layer) in layers.iter().enumerate() {
-        layer.validate(what, with_bias(k))?;
+        layer.validate(what, true)?;
         if k > 0 && layer.inputs != layers[k - 1].outputs {
             return Err(Error::NetworkShape {
                 what,
@@ -519,7 +541,7 @@ impl<const N: usize> ValueNetwork<N> {
             xt[k] = (x[k] - self.centre[k]) / s;
         }
         let mut g = [0.0; N];
-        let v = self.network.value_and_gradient(&xt, &mut g);
+        let v = self.network.value_and_gradient_unchecked(&xt, &mut g);
         let c = self.parameters.output_scale;
         (c * v, nalgebra::SVector::from(g) * (c / s))
     }

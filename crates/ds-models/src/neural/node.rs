@@ -191,7 +191,7 @@ impl<const N: usize> StableNode<N> {
         let mut features_at_attractor = [0.0; MAX_WIDTH];
         nominal.forward_with_features(&zero, &mut nominal_at_attractor, &mut features_at_attractor);
         let mut scratch = [0.0; N];
-        let offset = icnn.value_and_gradient(&zero, &mut scratch);
+        let offset = icnn.value_and_gradient_generic(&zero, &mut scratch);
         let lyapunov = Arc::new(NodeLyapunov {
             icnn,
             offset,

@@ -105,9 +105,9 @@ fn icnn_is_convex_and_lyapunov_function_positive_definite() {
             let t: f64 = rng.random_range(0.0..1.0);
             let m = a * t + b * (1.0 - t);
             // g and V_L are convex: below the chord.
-            let ga = icnn.value_and_gradient(a.as_slice(), &mut g);
-            let gb = icnn.value_and_gradient(b.as_slice(), &mut g);
-            let gm = icnn.value_and_gradient(m.as_slice(), &mut g);
+            let ga = icnn.value_and_gradient(a.as_slice(), &mut g).unwrap();
+            let gb = icnn.value_and_gradient(b.as_slice(), &mut g).unwrap();
+            let gm = icnn.value_and_gradient(m.as_slice(), &mut g).unwrap();
             assert!(gm <= t * ga + (1.0 - t) * gb + 1e-12 * (1.0 + ga.abs() + gb.abs()));
             let (va, vb, vm) = (c.lyapunov(&a), c.lyapunov(&b), c.lyapunov(&m));
             assert!(vm <= t * va + (1.0 - t) * vb + 1e-12 * (1.0 + va + vb));
@@ -292,6 +292,29 @@ fn bad_weights_are_rejected_with_typed_errors() {
     };
     assert!(matches!(
         StableNode::<2>::new(wide),
+        Err(Error::NetworkShape { .. })
+    ));
+}
+
+#[test]
+fn slices_of_the_wrong_length_are_rejected() {
+    let ds = random_node(11);
+    let icnn = ds.lyapunov().icnn();
+    let mut g = [0.0; 3];
+    assert!(matches!(
+        icnn.value_and_gradient(&[0.0; 3], &mut g),
+        Err(Error::NetworkShape { .. })
+    ));
+    let mlp = ds_models::neural::Mlp::new(ds.parameters().nominal.clone()).unwrap();
+    let mut out = [0.0; 2];
+    assert!(mlp.forward(&[0.0; 2], &mut out).is_ok());
+    assert!(matches!(
+        mlp.forward(&[0.0; 70], &mut out),
+        Err(Error::NetworkShape { .. })
+    ));
+    // Two outputs: no scalar gradient.
+    assert!(matches!(
+        mlp.value_and_gradient(&[0.0; 2], &mut [0.0; 2]),
         Err(Error::NetworkShape { .. })
     ));
 }
