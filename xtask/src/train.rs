@@ -60,6 +60,9 @@ pub fn train_node_command(args: &[String]) -> Result<()> {
             other => bail!("unknown option `{other}`"),
         }
     }
+    if value_out.is_some() && shape != "JShape" {
+        bail!("--value-out trains the value network of panel (b), which uses JShape");
+    }
     let (fit, e, seconds) = train_node(&shape, &source, &settings, 250)?;
     eprintln!(
         "  {shape}: {} samples, {} steps in {seconds:.1} s, loss {:.3e}, velocity error {:.2} mm/s, RMSE {:.2} mm, DTW {:.2} mm, converged {}",
@@ -80,9 +83,6 @@ pub fn train_node_command(args: &[String]) -> Result<()> {
         None => print!("{json}"),
     }
     if let Some(path) = value_out {
-        if shape != "JShape" {
-            bail!("--value-out trains the value network of panel (b), which uses JShape");
-        }
         let (demos, _, _) = demonstrations(&shape, &source)?;
         let network = crate::figures::main_b::train_value(
             &fit.ds,
