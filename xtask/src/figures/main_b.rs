@@ -374,13 +374,16 @@ pub fn make(ctx: &super::Context<'_>) -> Result<Produced> {
          |---|---|---|---|---|---|---|\n",
     );
     let mut method_results = Vec::new();
+    let nominal_runs = starts
+        .iter()
+        .map(|&x0| simulate(&ds, &nominal_filter, x0, &run))
+        .collect::<Result<Vec<_>, _>>()?;
     for (name, filter) in methods {
         let (mut min_h, mut reached, mut rate, mut effort) = (f64::INFINITY, 0, 0.0, 0.0);
         let (mut clf, mut infeasible) = (f64::NEG_INFINITY, 0.0f64);
-        for &x0 in &starts {
-            let nominal = simulate(&ds, &nominal_filter, x0, &run)?;
+        for (&x0, nominal) in starts.iter().zip(&nominal_runs) {
             let trace = simulate(&ds, filter, x0, &run)?;
-            let m = Metrics::of(&trace, &nominal, &METRICS);
+            let m = Metrics::of(&trace, nominal, &METRICS);
             min_h = min_h.min(m.min_safety);
             reached += usize::from(m.goal_time.is_some());
             rate += m.intervention_rate / starts.len() as f64;
