@@ -4,6 +4,7 @@
 
 use crate::rng::SplitMix64;
 use crate::tape::{Map, Tape, Var};
+use crate::Error;
 use ds_models::neural::{Activation, Dense, IcnnParameters, MlpParameters};
 use nalgebra::DMatrix;
 
@@ -143,14 +144,14 @@ pub(crate) fn export_icnn(params: &[DMatrix<f64>]) -> IcnnParameters {
 }
 
 /// The learning-rate factor at step `it` of `total`: a cosine from 1 down to 1%.
-pub(crate) fn cosine_schedule(it: usize, total: usize) -> f64 {
+fn cosine_schedule(it: usize, total: usize) -> f64 {
     let t = it as f64 / total.max(1) as f64;
     0.01 + 0.99 * 0.5 * (1.0 + (std::f64::consts::PI * t).cos())
 }
 
 /// Adam (Kingma and Ba 2015) with the usual defaults beta1 = 0.9, beta2 = 0.999, eps = 1e-8.
 #[derive(Debug)]
-pub(crate) struct Adam {
+struct Adam {
     learning_rate: f64,
     step: i32,
     first: Vec<DMatrix<f64>>,
@@ -158,7 +159,7 @@ pub(crate) struct Adam {
 }
 
 impl Adam {
-    pub(crate) fn new(params: &[DMatrix<f64>], learning_rate: f64) -> Self {
+    fn new(params: &[DMatrix<f64>], learning_rate: f64) -> Self {
         let zeros: Vec<_> = params
             .iter()
             .map(|p| DMatrix::zeros(p.nrows(), p.ncols()))
@@ -172,12 +173,7 @@ impl Adam {
     }
 
     /// One update with the given learning rate factor (for a schedule).
-    pub(crate) fn update(
-        &mut self,
-        params: &mut [DMatrix<f64>],
-        grads: &[DMatrix<f64>],
-        rate_factor: f64,
-    ) {
+    fn update(&mut self, params: &mut [DMatrix<f64>], grads: &[DMatrix<f64>], rate_factor: f64) {
         const B1: f64 = 0.9;
         const B2: f64 = 0.999;
         self.step += 1;
@@ -196,4 +192,41 @@ impl Adam {
             }
         }
     }
+}
+
+/// Full-batch Adam on `params` for `iterations` steps with the cosine schedule: each step builds
+/// the loss on a fresh tape (`loss` returns the tape, the loss and the parameters' variables in
+/// the order of `params`), updates, then applies `project` (e.g. the ICNN's U_k >= 0).
+/// `progress(step, loss)` is called every 100 steps and after the last. Returns the loss of the
+/// final parameters; a non-finite loss stops with [`Error::NotFinite`] naming `what`.
+pub(crate) fn train(
+    params: &mut [DMatrix<f64>],
+    iterations: usize,
+    learning_rate: f64,
+    what: &'static str,
+    loss: impl Fn(&[DMatrix<f64>]) -> (Tape, Var, Vec<Var>),
+    project: impl Fn(&mut [DMatrix<f64>]),
+    progress: &mut dyn FnMut(usize, f64),
+) -> Result<f64, Error> {
+    let mut adam = Adam::new(params, learning_rate);
+    for it in 0..iterations {
+        let (tape, l, vars) = loss(params);
+        let value = tape.value(l)[(0, 0)];
+        if !value.is_finite() {
+            return Err(Error::NotFinite { what });
+        }
+        let grads = tape.gradients(l);
+        let g: Vec<DMatrix<f64>> = vars.iter().map(|v| grads[v.index()].clone()).collect();
+        adam.update(params, &g, cosine_schedule(it, iterations));
+        project(params);
+        if (it + 1) % 100 == 0 {
+            progress(it + 1, value);
+        }
+    }
+    let (tape, l, _) = loss(params);
+    let value = tape.value(l)[(0, 0)];
+    if !iterations.is_multiple_of(100) {
+        progress(iterations, value);
+    }
+    Ok(value)
 }

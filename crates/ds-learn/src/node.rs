@@ -1,9 +1,7 @@
 //! Training the stable Neural ODE (paper, Sec. "Neural ODE"; Manek and Kolter 2019) by velocity
 //! matching on demonstrations.
 
-use crate::nn::{
-    cosine_schedule, export_icnn, export_mlp, icnn, init_icnn, init_mlp, mlp, project_icnn, Adam,
-};
+use crate::nn::{export_icnn, export_mlp, icnn, init_icnn, init_mlp, mlp, project_icnn, train};
 use crate::rng::SplitMix64;
 use crate::tape::{Map, Tape, Var};
 use crate::{Error, Trajectory};
@@ -133,27 +131,34 @@ pub(crate) fn prepare(
     })
 }
 
-/// The networks' parameter lists.
+/// The networks' parameters in one list, the nominal network's first: what Adam updates.
 pub(crate) struct NodeParams {
-    pub(crate) nominal: Vec<DMatrix<f64>>,
-    pub(crate) icnn: Vec<DMatrix<f64>>,
+    pub(crate) all: Vec<DMatrix<f64>>,
+    /// How many of `all` belong to the nominal network.
+    pub(crate) split: usize,
+}
+
+impl NodeParams {
+    pub(crate) fn nominal(&self) -> &[DMatrix<f64>] {
+        &self.all[..self.split]
+    }
+
+    pub(crate) fn icnn(&self) -> &[DMatrix<f64>] {
+        &self.all[self.split..]
+    }
 }
 
 /// The projected velocity f~ of a batch on the tape (the same arithmetic as
 /// `StableNode::velocity`, batched). Returns f~ and the parameter variables (nominal, then ICNN).
 pub(crate) fn velocity_on_tape(
     tape: &mut Tape,
-    params: &NodeParams,
+    params: &[DMatrix<f64>],
+    split: usize,
     settings: &NodeSettings,
     states: &DMatrix<f64>,
 ) -> (Var, Vec<Var>) {
-    let vars: Vec<Var> = params
-        .nominal
-        .iter()
-        .chain(&params.icnn)
-        .map(|p| tape.leaf(p.clone()))
-        .collect();
-    let (nominal, icnn_vars) = vars.split_at(params.nominal.len());
+    let vars: Vec<Var> = params.iter().map(|p| tape.leaf(p.clone())).collect();
+    let (nominal, icnn_vars) = vars.split_at(split);
     let x = tape.leaf(states.clone());
     let origin = tape.leaf(DMatrix::zeros(states.nrows(), 1));
     // f^ = net(x) - net(0).
@@ -196,11 +201,12 @@ pub(crate) fn velocity_on_tape(
 /// The loss mean ||f~ - x~_dot||^2 on the tape.
 pub(crate) fn loss_on_tape(
     tape: &mut Tape,
-    params: &NodeParams,
+    params: &[DMatrix<f64>],
+    split: usize,
     settings: &NodeSettings,
     data: &NodeData,
 ) -> (Var, Vec<Var>) {
-    let (f, vars) = velocity_on_tape(tape, params, settings, &data.states);
+    let (f, vars) = velocity_on_tape(tape, params, split, settings, &data.states);
     let y = tape.leaf(data.velocities.clone());
     let e = tape.sub(f, y);
     let e2 = tape.mul(e, e);
@@ -211,10 +217,10 @@ pub(crate) fn loss_on_tape(
 pub(crate) fn init_params(settings: &NodeSettings) -> NodeParams {
     let mut rng = SplitMix64::new(settings.seed);
     let h = settings.hidden;
-    NodeParams {
-        nominal: init_mlp(&[2, h, h, 2], &mut rng),
-        icnn: init_icnn(2, &[h, h], &mut rng),
-    }
+    let mut all = init_mlp(&[2, h, h, 2], &mut rng);
+    let split = all.len();
+    all.extend(init_icnn(2, &[h, h], &mut rng));
+    NodeParams { all, split }
 }
 
 fn export(
@@ -229,8 +235,8 @@ fn export(
         decay_rate: settings.decay_rate,
         epsilon: settings.epsilon,
         smoothing: settings.smoothing,
-        nominal: export_mlp(&params.nominal, Activation::Tanh),
-        lyapunov: export_icnn(&params.icnn),
+        nominal: export_mlp(params.nominal(), Activation::Tanh),
+        lyapunov: export_icnn(params.icnn()),
     }
 }
 
@@ -278,42 +284,20 @@ pub fn fit_stable_node(
     }
     let data = prepare(demonstrations, &attractor, settings.stride)?;
     let mut params = init_params(settings);
-    let mut all: Vec<DMatrix<f64>> = params.nominal.iter().chain(&params.icnn).cloned().collect();
-    let mut adam = Adam::new(&all, settings.learning_rate);
-    let split = params.nominal.len();
-    for it in 0..settings.iterations {
-        let mut tape = Tape::new();
-        let (l, vars) = loss_on_tape(&mut tape, &params, settings, &data);
-        let loss = tape.value(l)[(0, 0)];
-        if !loss.is_finite() {
-            return Err(Error::NotFinite {
-                what: "Neural ODE training loss",
-            });
-        }
-        let grads = tape.gradients(l);
-        let g: Vec<DMatrix<f64>> = vars.iter().map(|v| grads[v.index()].clone()).collect();
-        adam.update(&mut all, &g, cosine_schedule(it, settings.iterations));
-        let (nominal, icnn) = all.split_at_mut(split);
-        project_icnn(icnn);
-        params.nominal = nominal.to_vec();
-        params.icnn = icnn.to_vec();
-        if (it + 1) % 100 == 0 {
-            progress(NodeProgress {
-                iteration: it + 1,
-                loss,
-            });
-        }
-    }
-    // The loss of the final weights.
-    let mut tape = Tape::new();
-    let (l, _) = loss_on_tape(&mut tape, &params, settings, &data);
-    let loss = tape.value(l)[(0, 0)];
-    if !settings.iterations.is_multiple_of(100) {
-        progress(NodeProgress {
-            iteration: settings.iterations,
-            loss,
-        });
-    }
+    let split = params.split;
+    let loss = train(
+        &mut params.all,
+        settings.iterations,
+        settings.learning_rate,
+        "Neural ODE training loss",
+        |all| {
+            let mut tape = Tape::new();
+            let (l, vars) = loss_on_tape(&mut tape, all, split, settings, &data);
+            (tape, l, vars)
+        },
+        |all| project_icnn(&mut all[split..]),
+        &mut |iteration, loss| progress(NodeProgress { iteration, loss }),
+    )?;
     let parameters = export(&params, settings, &attractor, data.scale);
     let ds = StableNode::new(parameters.clone()).map_err(Error::Uncertified)?;
     Ok(NodeFit {
@@ -350,7 +334,7 @@ mod tests {
 
     fn loss(params: &NodeParams, settings: &NodeSettings, data: &NodeData) -> f64 {
         let mut tape = Tape::new();
-        let (l, _) = loss_on_tape(&mut tape, params, settings, data);
+        let (l, _) = loss_on_tape(&mut tape, &params.all, params.split, settings, data);
         tape.value(l)[(0, 0)]
     }
 
@@ -366,7 +350,7 @@ mod tests {
         let data = data();
         let mut params = init_params(&settings);
         // Push the ICNN into the quadratic and linear parts of the smoothed ReLU.
-        for p in params.icnn.iter_mut() {
+        for p in params.all[params.split..].iter_mut() {
             p.apply(|w| *w *= 3.0);
         }
         // The samples cover both branches of the projection.
@@ -382,22 +366,15 @@ mod tests {
             "{projected}"
         );
         let mut tape = Tape::new();
-        let (l, vars) = loss_on_tape(&mut tape, &params, &settings, &data);
+        let (l, vars) = loss_on_tape(&mut tape, &params.all, params.split, &settings, &data);
         let grads = tape.gradients(l);
-        let n_nominal = params.nominal.len();
         let mut checked = 0;
         let mut worst: f64 = 0.0;
         for (k, var) in vars.iter().enumerate() {
             let analytic = &grads[var.index()];
             for i in 0..analytic.len() {
                 let h = 1e-6;
-                let perturb = |params: &mut NodeParams, d: f64| {
-                    if k < n_nominal {
-                        params.nominal[k][i] += d;
-                    } else {
-                        params.icnn[k - n_nominal][i] += d;
-                    }
-                };
+                let perturb = |params: &mut NodeParams, d: f64| params.all[k][i] += d;
                 perturb(&mut params, h);
                 let up = loss(&params, &settings, &data);
                 perturb(&mut params, -2.0 * h);
@@ -419,14 +396,20 @@ mod tests {
         let settings = small_settings();
         let data = data();
         let mut params = init_params(&settings);
-        for p in params.icnn.iter_mut() {
+        for p in params.all[params.split..].iter_mut() {
             p.apply(|w| *w *= 3.0);
         }
         let attractor = Vector2::new(0.3, -0.2);
         let scale = 2.5;
         let ds = StableNode::<2>::new(export(&params, &settings, &attractor, scale)).unwrap();
         let mut tape = Tape::new();
-        let (f, _) = velocity_on_tape(&mut tape, &params, &settings, &data.states);
+        let (f, _) = velocity_on_tape(
+            &mut tape,
+            &params.all,
+            params.split,
+            &settings,
+            &data.states,
+        );
         let f = tape.value(f);
         for c in 0..data.states.ncols() {
             let x = attractor + scale * Vector2::new(data.states[(0, c)], data.states[(1, c)]);

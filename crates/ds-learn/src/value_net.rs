@@ -1,7 +1,7 @@
 //! Regressing the value network V_theta on rollout targets (paper, Sec. "Neural ODE": "We learn it
 //! with an MLP V_theta regressed on rollout targets {x0, min_tau h(phi_tau(x0))}").
 
-use crate::nn::{cosine_schedule, export_mlp, init_mlp, mlp, Adam};
+use crate::nn::{export_mlp, init_mlp, mlp, train};
 use crate::rng::SplitMix64;
 use crate::tape::{Tape, Var};
 use crate::Error;
@@ -41,7 +41,7 @@ pub struct ValueNetFit<const N: usize> {
     pub loss: f64,
 }
 
-/// Progress of [`fit_value_network`] every 100 steps.
+/// Progress of [`fit_value_network`], every 100 steps and after the last.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ValueNetProgress {
     /// Adam steps done.
@@ -108,7 +108,6 @@ pub fn fit_value_network<const N: usize>(
     let mut rng = SplitMix64::new(settings.seed);
     let h = settings.hidden;
     let mut params = init_mlp(&[N, h, h, 1], &mut rng);
-    let mut adam = Adam::new(&params, settings.learning_rate);
     let loss_of = |params: &[DMatrix<f64>]| -> (Tape, Var, Vec<Var>) {
         let mut tape = Tape::new();
         let vars: Vec<Var> = params.iter().map(|p| tape.leaf(p.clone())).collect();
@@ -121,26 +120,15 @@ pub fn fit_value_network<const N: usize>(
         let l = tape.scale(s, 1.0 / n as f64);
         (tape, l, vars)
     };
-    for it in 0..settings.iterations {
-        let (tape, l, vars) = loss_of(&params);
-        let loss = tape.value(l)[(0, 0)];
-        if !loss.is_finite() {
-            return Err(Error::NotFinite {
-                what: "value-network training loss",
-            });
-        }
-        let grads = tape.gradients(l);
-        let g: Vec<DMatrix<f64>> = vars.iter().map(|v| grads[v.index()].clone()).collect();
-        adam.update(&mut params, &g, cosine_schedule(it, settings.iterations));
-        if (it + 1) % 100 == 0 {
-            progress(ValueNetProgress {
-                iteration: it + 1,
-                loss,
-            });
-        }
-    }
-    let (tape, l, _) = loss_of(&params);
-    let loss = tape.value(l)[(0, 0)];
+    let loss = train(
+        &mut params,
+        settings.iterations,
+        settings.learning_rate,
+        "value-network training loss",
+        loss_of,
+        |_| {},
+        &mut |iteration, loss| progress(ValueNetProgress { iteration, loss }),
+    )?;
     let network = ValueNetwork::new(ValueNetworkParameters {
         centre: centre.as_slice().to_vec(),
         scale,
