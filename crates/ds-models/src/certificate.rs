@@ -137,17 +137,10 @@ impl<const N: usize> StabilityCertificate<N> {
         c1: f64,
     ) -> Result<Self, Error> {
         check_finite_matrix("attractor", &attractor)?;
-        for (what, value) in [
+        crate::check_positive(&[
             ("decay rate alpha_L", decay_rate),
             ("quadratic bound c1", c1),
-        ] {
-            if !value.is_finite() {
-                return Err(Error::NotFinite { what });
-            }
-            if value <= 0.0 {
-                return Err(Error::NotPositive { what, value });
-            }
-        }
+        ])?;
         Ok(Self {
             attractor,
             form: Form::Learned(function),

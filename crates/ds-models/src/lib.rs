@@ -121,6 +121,19 @@ impl<const N: usize, T: Flow<N> + ?Sized> Flow<N> for &T {
     }
 }
 
+/// Each named value must be finite ([`Error::NotFinite`]) and > 0 ([`Error::NotPositive`]).
+pub(crate) fn check_positive(values: &[(&'static str, f64)]) -> Result<(), Error> {
+    for &(what, value) in values {
+        if !value.is_finite() {
+            return Err(Error::NotFinite { what });
+        }
+        if value <= 0.0 {
+            return Err(Error::NotPositive { what, value });
+        }
+    }
+    Ok(())
+}
+
 pub(crate) fn check_finite_matrix<const R: usize, const C: usize>(
     what: &'static str,
     m: &SMatrix<f64, R, C>,

@@ -500,17 +500,10 @@ impl<const N: usize> ValueNetwork<N> {
                 ),
             });
         }
-        for (what, value) in [
+        crate::check_positive(&[
             ("value network scale", parameters.scale),
             ("value network output scale", parameters.output_scale),
-        ] {
-            if !value.is_finite() {
-                return Err(Error::NotFinite { what });
-            }
-            if value <= 0.0 {
-                return Err(Error::NotPositive { what, value });
-            }
-        }
+        ])?;
         if parameters.centre.iter().any(|c| !c.is_finite()) {
             return Err(Error::NotFinite {
                 what: "value network centre",

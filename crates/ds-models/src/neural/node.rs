@@ -160,19 +160,12 @@ impl<const N: usize> StableNode<N> {
         }
         let attractor = SVector::<f64, N>::from_column_slice(&parameters.attractor);
         crate::check_finite_matrix("attractor", &attractor)?;
-        for (what, value) in [
+        crate::check_positive(&[
             ("Neural ODE scale", parameters.scale),
             ("decay rate alpha_L", parameters.decay_rate),
             ("V_L epsilon", parameters.epsilon),
             ("smoothed ReLU width", parameters.smoothing),
-        ] {
-            if !value.is_finite() {
-                return Err(Error::NotFinite { what });
-            }
-            if value <= 0.0 {
-                return Err(Error::NotPositive { what, value });
-            }
-        }
+        ])?;
         let nominal = Mlp::new(parameters.nominal.clone())?;
         let icnn = Icnn::new(parameters.lyapunov.clone())?;
         if nominal.inputs() != N || nominal.outputs() != N || icnn.inputs() != N {
