@@ -25,6 +25,12 @@ fn fixture<T: serde::de::DeserializeOwned>(name: &str) -> T {
     serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
 }
 
+const STACKED: StackedSettings = StackedSettings {
+    value_gain: 1.0,
+    safety_gain: 1.0,
+    infeasible: InfeasiblePolicy::Priority,
+};
+
 /// States over the JShape map, some near the obstacle.
 fn states() -> Vec<Vector2<f64>> {
     (0..16)
@@ -105,17 +111,7 @@ fn bench(c: &mut Criterion) {
         }))
     });
     g.sample_size(100);
-    let stacked = StackedFilter::new(
-        &ds,
-        &learned,
-        ball,
-        StackedSettings {
-            value_gain: 1.0,
-            safety_gain: 1.0,
-            infeasible: InfeasiblePolicy::Priority,
-        },
-    )
-    .unwrap();
+    let stacked = StackedFilter::new(&ds, &learned, ball, STACKED).unwrap();
     let last_layer = LastLayerFilter::new(
         &ds,
         &learned,
@@ -150,17 +146,7 @@ fn bench(c: &mut Criterion) {
             }))
         });
     }
-    let exact_stacked = StackedFilter::new(
-        &ds,
-        &figure,
-        ball,
-        StackedSettings {
-            value_gain: 1.0,
-            safety_gain: 1.0,
-            infeasible: InfeasiblePolicy::Priority,
-        },
-    )
-    .unwrap();
+    let exact_stacked = StackedFilter::new(&ds, &figure, ball, STACKED).unwrap();
     g.sample_size(20);
     g.bench_function("tick_stacked_exact_v_rtol1e-6", |b| {
         b.iter(cycle(&xs, |x| {
