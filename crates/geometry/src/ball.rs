@@ -1,6 +1,6 @@
 //! Balls (circles, spheres) of any dimension: the paper's h(x) = ||x - x_obs|| - r.
 
-use crate::{check_finite, check_positive, Error, SafetyFunction, SafetyValue};
+use crate::{check_finite, check_positive, Error, SafetyFunction, SafetyValue, Smoothness};
 use nalgebra::SVector;
 
 /// A ball of radius `radius` around `centre`, with the exact signed distance
@@ -50,5 +50,16 @@ impl<const N: usize> SafetyFunction<N> for Ball<N> {
     #[inline]
     fn value(&self, x: &SVector<f64, N>) -> f64 {
         (x - self.centre).norm() - self.radius
+    }
+
+    /// ||x - c|| is smooth away from c, with unit gradient and Hessian (I - n n^T) / ||x - c||,
+    /// inside the ball as outside.
+    #[inline]
+    fn smoothness_on_ball(&self, centre: &SVector<f64, N>, radius: f64) -> Option<Smoothness> {
+        let gap = (centre - self.centre).norm() - radius;
+        (gap > 0.0 && gap.is_finite()).then(|| Smoothness {
+            gradient: 1.0,
+            curvature: 1.0 / gap,
+        })
     }
 }

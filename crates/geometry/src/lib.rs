@@ -57,10 +57,25 @@ pub struct SafetyValue<const N: usize> {
     pub gradient: SVector<f64, N>,
 }
 
+/// Bounds on the first and second derivatives of h over a ball, for the minimum search of the value
+/// function (docs/math.md, "Minimum search"): on the ball, h is differentiable with
+/// ||grad h|| <= `gradient`, and grad h is `curvature`-Lipschitz (||Hess h|| <= `curvature` where the
+/// Hessian exists).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Smoothness {
+    /// Upper bound of ||grad h|| on the ball (1 for a signed distance).
+    pub gradient: f64,
+    /// Upper bound of the Lipschitz constant of grad h on the ball (1 / length unit).
+    pub curvature: f64,
+}
+
 /// A safety function h: R^N -> R with the failure region {h < 0} (paper, Sec. "Backward
 /// Reachability and the Value Function").
 ///
 /// Implementations must be allocation-free and panic-free in [`SafetyFunction::evaluate`].
+/// Non-finite values (docs/math.md, "Non-finite values"): at a non-finite state h is NaN, and
+/// where h cannot be computed it is NaN, never a wrong finite number; callers treat a non-finite
+/// h or grad h as "cannot be certified", never as safe.
 pub trait SafetyFunction<const N: usize>: Send + Sync {
     /// h(x) and grad h(x) together.
     fn evaluate(&self, x: &SVector<f64, N>) -> SafetyValue<N>;
@@ -79,6 +94,16 @@ pub trait SafetyFunction<const N: usize>: Send + Sync {
     fn lower_bound_on_ball(&self, centre: &SVector<f64, N>, radius: f64) -> f64 {
         self.value(centre) - radius
     }
+
+    /// Bounds of grad h and of its Lipschitz constant over the closed ball of `radius` around
+    /// `centre`, or `None` where h may not be differentiable there (a kink, a ridge of the
+    /// distance to a non-convex shape) or no bound is known (the default). `None` is always
+    /// sound: the minimum search then falls back to [`SafetyFunction::lower_bound_on_ball`] and
+    /// finer intervals (docs/math.md, "Minimum search").
+    fn smoothness_on_ball(&self, centre: &SVector<f64, N>, radius: f64) -> Option<Smoothness> {
+        let _ = (centre, radius);
+        None
+    }
 }
 
 impl<const N: usize, T: SafetyFunction<N> + ?Sized> SafetyFunction<N> for &T {
@@ -90,6 +115,9 @@ impl<const N: usize, T: SafetyFunction<N> + ?Sized> SafetyFunction<N> for &T {
     }
     fn lower_bound_on_ball(&self, centre: &SVector<f64, N>, radius: f64) -> f64 {
         (**self).lower_bound_on_ball(centre, radius)
+    }
+    fn smoothness_on_ball(&self, centre: &SVector<f64, N>, radius: f64) -> Option<Smoothness> {
+        (**self).smoothness_on_ball(centre, radius)
     }
 }
 
@@ -103,6 +131,9 @@ impl<const N: usize, T: SafetyFunction<N> + ?Sized> SafetyFunction<N> for Box<T>
     fn lower_bound_on_ball(&self, centre: &SVector<f64, N>, radius: f64) -> f64 {
         (**self).lower_bound_on_ball(centre, radius)
     }
+    fn smoothness_on_ball(&self, centre: &SVector<f64, N>, radius: f64) -> Option<Smoothness> {
+        (**self).smoothness_on_ball(centre, radius)
+    }
 }
 
 impl<const N: usize, T: SafetyFunction<N> + ?Sized> SafetyFunction<N> for std::sync::Arc<T> {
@@ -115,6 +146,19 @@ impl<const N: usize, T: SafetyFunction<N> + ?Sized> SafetyFunction<N> for std::s
     fn lower_bound_on_ball(&self, centre: &SVector<f64, N>, radius: f64) -> f64 {
         (**self).lower_bound_on_ball(centre, radius)
     }
+    fn smoothness_on_ball(&self, centre: &SVector<f64, N>, radius: f64) -> Option<Smoothness> {
+        (**self).smoothness_on_ball(centre, radius)
+    }
+}
+
+/// The smoothness of the distance to a convex set outside it: where the distance is at least
+/// `clearance` > 0 it is differentiable with unit gradient and its Hessian is at most 1 / distance
+/// (docs/math.md, "Minimum search"). `None` when `clearance` is not positive (or NaN).
+pub(crate) fn convex_exterior(clearance: f64) -> Option<Smoothness> {
+    (clearance > 0.0 && clearance.is_finite()).then(|| Smoothness {
+        gradient: 1.0,
+        curvature: 1.0 / clearance,
+    })
 }
 
 /// Checks that every entry of a vector is finite.

@@ -5,7 +5,9 @@
 //! nalgebra's `convert-glam033`). Boxes and capsules have closed-form signed distances in any
 //! dimension; the tests check them against parry.
 
-use crate::{check_finite, check_positive, Error, SafetyFunction, SafetyValue};
+use crate::{
+    check_finite, check_positive, convex_exterior, Error, SafetyFunction, SafetyValue, Smoothness,
+};
 use nalgebra::{SMatrix, SVector, Vector2, Vector3};
 use parry2d_f64::query::PointQuery as _;
 use parry3d_f64::query::PointQuery as _;
@@ -129,6 +131,10 @@ impl SafetyFunction<2> for ConvexPolygon {
         let proj = self.shape.project_local_point(to_glam2(x), false);
         signed_distance(x, &from_glam2(proj.point), proj.is_inside)
     }
+    /// The distance to a convex set is smooth outside it (docs/math.md, "Minimum search").
+    fn smoothness_on_ball(&self, centre: &SVector<f64, 2>, radius: f64) -> Option<Smoothness> {
+        convex_exterior(self.lower_bound_on_ball(centre, radius))
+    }
 }
 
 /// A 3-D convex polyhedron: the convex hull of the given points.
@@ -187,6 +193,10 @@ impl SafetyFunction<3> for ConvexPolyhedron {
     fn value(&self, x: &Vector3<f64>) -> f64 {
         let proj = self.shape.project_local_point(to_glam3(x), false);
         signed_distance(x, &from_glam3(proj.point), proj.is_inside)
+    }
+    /// The distance to a convex set is smooth outside it (docs/math.md, "Minimum search").
+    fn smoothness_on_ball(&self, centre: &SVector<f64, 3>, radius: f64) -> Option<Smoothness> {
+        convex_exterior(self.lower_bound_on_ball(centre, radius))
     }
 }
 
@@ -268,6 +278,10 @@ impl<const N: usize> SafetyFunction<N> for Cuboid<N> {
             gradient: self.rotation * local_gradient,
         }
     }
+    /// The distance to a convex set is smooth outside it (docs/math.md, "Minimum search").
+    fn smoothness_on_ball(&self, centre: &SVector<f64, N>, radius: f64) -> Option<Smoothness> {
+        convex_exterior(self.lower_bound_on_ball(centre, radius))
+    }
 }
 
 /// A capsule in any dimension: the points within `radius` of the segment from `a` to `b`.
@@ -307,6 +321,12 @@ impl<const N: usize> SafetyFunction<N> for Capsule<N> {
                 SVector::zeros()
             },
         }
+    }
+
+    /// h + radius is the distance to the segment (a convex set), smooth away from it, inside the
+    /// capsule as outside.
+    fn smoothness_on_ball(&self, centre: &SVector<f64, N>, radius: f64) -> Option<Smoothness> {
+        convex_exterior(self.value(centre) + self.radius - radius)
     }
 }
 

@@ -1,6 +1,8 @@
 //! 2-D star-shaped obstacles with a boundary radius r(phi) around a centre.
 
-use crate::{check_finite, check_positive, Error, Outline, SafetyFunction, SafetyValue};
+use crate::{
+    check_finite, check_positive, Error, Outline, SafetyFunction, SafetyValue, Smoothness,
+};
 use nalgebra::{SVector, Vector2};
 
 /// The "flower" radius profile r(phi) = mean + amplitude cos(lobes (phi - orientation)), the
@@ -34,6 +36,16 @@ impl Flower {
     /// max over phi of r(phi).
     pub fn max_radius(&self) -> f64 {
         self.mean_radius + self.amplitude.abs()
+    }
+
+    /// max over phi of |dr/dphi| = |a| k.
+    pub fn max_slope(&self) -> f64 {
+        self.amplitude.abs() * f64::from(self.lobes)
+    }
+
+    /// max over phi of |d^2 r/dphi^2| = |a| k^2.
+    pub fn max_bend(&self) -> f64 {
+        self.amplitude.abs() * f64::from(self.lobes).powi(2)
     }
 
     /// min over phi of r(phi).
@@ -150,9 +162,38 @@ impl SafetyFunction<2> for StarShape {
         rho - self.profile.radius(phi)
     }
 
-    /// On the ball, rho >= max(0, rho_c - radius) and r(phi) <= r_max.
+    /// On a ball that does not contain the star's centre, rho >= rho_c - radius and the polar
+    /// angle stays within asin(radius / rho_c) of phi_c, where r(phi) <= r(phi_c) + |a| k dphi; on
+    /// one that does, rho >= 0 and r(phi) <= r_max. NaN propagates.
     fn lower_bound_on_ball(&self, centre: &SVector<f64, 2>, radius: f64) -> f64 {
-        let rho_c = (centre - self.centre).norm();
-        (rho_c - radius).max(0.0) - self.profile.max_radius()
+        let (rho_c, phi_c) = self.polar(centre);
+        let max_radius = self.profile.max_radius();
+        if rho_c.is_nan() || radius.is_nan() {
+            return f64::NAN;
+        }
+        if rho_c <= radius {
+            return -max_radius;
+        }
+        let spread = (radius / rho_c).asin();
+        let reach =
+            (self.profile.radius(phi_c) + self.profile.max_slope() * spread).min(max_radius);
+        rho_c - radius - reach
+    }
+
+    /// Away from the centre (rho >= rho_min > 0 on the ball) h = rho - r(phi) is smooth:
+    /// ||grad h|| <= sqrt(1 + (|a| k / rho_min)^2), and with ||Hess rho|| = 1 / rho,
+    /// ||grad phi|| = 1 / rho, ||Hess phi|| = 1 / rho^2,
+    /// ||Hess h|| <= 1 / rho_min + (|a| k^2 + |a| k) / rho_min^2.
+    fn smoothness_on_ball(&self, centre: &SVector<f64, 2>, radius: f64) -> Option<Smoothness> {
+        let rho_min = (centre - self.centre).norm() - radius;
+        if !(rho_min > 0.0 && rho_min.is_finite()) {
+            return None;
+        }
+        let slope = self.profile.max_slope();
+        let bend = self.profile.max_bend();
+        Some(Smoothness {
+            gradient: (1.0 + (slope / rho_min).powi(2)).sqrt(),
+            curvature: 1.0 / rho_min + (bend + slope) / (rho_min * rho_min),
+        })
     }
 }

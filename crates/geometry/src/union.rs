@@ -1,6 +1,6 @@
 //! Several obstacles as one safety function, and a safety margin around one.
 
-use crate::{check_positive, Error, SafetyFunction, SafetyValue};
+use crate::{check_positive, Error, SafetyFunction, SafetyValue, Smoothness};
 use nalgebra::SVector;
 
 /// The union of obstacles with the hard minimum h(x) = min_k h_k(x): exact, Lipschitz, not
@@ -49,6 +49,26 @@ impl<const N: usize, S: SafetyFunction<N>> SafetyFunction<N> for Union<S> {
             .iter()
             .map(|m| m.lower_bound_on_ball(centre, radius))
             .fold(f64::INFINITY, f64::min)
+    }
+
+    /// Smooth where one member is the minimum over the whole ball: its upper bound there
+    /// (h_k(c) + G_k r) lies below every other member's lower bound. Elsewhere (where two members
+    /// may cross) the hard minimum has a kink: `None`.
+    fn smoothness_on_ball(&self, centre: &SVector<f64, N>, radius: f64) -> Option<Smoothness> {
+        let (k, lowest) = self
+            .members
+            .iter()
+            .map(|m| m.value(centre))
+            .enumerate()
+            .min_by(|a, b| a.1.total_cmp(&b.1))?;
+        let smooth = self.members[k].smoothness_on_ball(centre, radius)?;
+        let upper = lowest + smooth.gradient * radius;
+        let separated = self
+            .members
+            .iter()
+            .enumerate()
+            .all(|(i, m)| i == k || m.lower_bound_on_ball(centre, radius) > upper);
+        separated.then_some(smooth)
     }
 }
 
@@ -110,6 +130,22 @@ impl<const N: usize, S: SafetyFunction<N>> SafetyFunction<N> for SmoothUnion<S> 
             .fold(f64::INFINITY, f64::min)
             - self.error_bound()
     }
+
+    /// The softmin of smooth members is smooth: its gradient is a convex combination of theirs,
+    /// and its Hessian sum_k w_k H_k - beta Cov_w(grad h_k) is at most max_k L_k + beta G^2.
+    fn smoothness_on_ball(&self, centre: &SVector<f64, N>, radius: f64) -> Option<Smoothness> {
+        let mut gradient: f64 = 0.0;
+        let mut curvature: f64 = 0.0;
+        for m in &self.members {
+            let s = m.smoothness_on_ball(centre, radius)?;
+            gradient = gradient.max(s.gradient);
+            curvature = curvature.max(s.curvature);
+        }
+        Some(Smoothness {
+            gradient,
+            curvature: curvature + self.sharpness * gradient * gradient,
+        })
+    }
 }
 
 /// An obstacle grown by a safety margin: h(x) = h_inner(x) - margin (for a signed distance, the
@@ -161,5 +197,8 @@ impl<const N: usize, S: SafetyFunction<N>> SafetyFunction<N> for Inflated<S> {
     }
     fn lower_bound_on_ball(&self, centre: &SVector<f64, N>, radius: f64) -> f64 {
         self.inner.lower_bound_on_ball(centre, radius) - self.margin
+    }
+    fn smoothness_on_ball(&self, centre: &SVector<f64, N>, radius: f64) -> Option<Smoothness> {
+        self.inner.smoothness_on_ball(centre, radius)
     }
 }

@@ -5,6 +5,7 @@
 
 mod modulation;
 mod shapes;
+mod smoothness;
 
 use geometry::SafetyFunction;
 use nalgebra::SVector;
