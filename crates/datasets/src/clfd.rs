@@ -1,7 +1,7 @@
 //! The CLFD RobotTasks dataset: `.npy` files of SE(3) demonstrations, converted to SI.
 
 use crate::source::{Dataset, Provenance, Source};
-use crate::Error;
+use crate::{npy, Error};
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 
 /// The four tasks (file stems).
@@ -38,35 +38,46 @@ pub fn load_clfd(
 }
 
 /// Parses a CLFD `.npy` file: float64, shape (demos, steps, 7) with px, py, pz, qw, qx, qy, qz.
+///
+/// The header is never trusted: its shape must match the data that follows it exactly (computed
+/// without overflow), so nothing larger than the file is allocated; a file over
+/// [`MAX_FILE_BYTES`](crate::MAX_FILE_BYTES) is [`Error::TooLarge`]. Anything malformed (shape,
+/// data type, non-finite values, quaternions off the unit sphere by more than 1e-3) is
+/// [`Error::Corrupt`] with a one-line reason.
 pub fn parse_clfd(bytes: &[u8], file: &str) -> Result<Vec<PoseDemonstration>, Error> {
+    if bytes.len() > crate::MAX_FILE_BYTES {
+        return Err(Error::TooLarge {
+            path: file.into(),
+            bytes: bytes.len() as u64,
+            limit: crate::MAX_FILE_BYTES,
+        });
+    }
     let corrupt = |reason: String| Error::Corrupt {
         file: file.to_string(),
         format: "CLFD .npy",
         reason,
     };
-    let npy = npyz::NpyFile::new(bytes).map_err(|e| corrupt(e.to_string()))?;
-    let shape = npy.shape().to_vec();
+    let npy = npy::parse(bytes).map_err(|d| corrupt(d.0))?;
+    let shape = npy.shape;
     if shape.len() != 3 || shape[2] != 7 || shape[0] == 0 || shape[1] == 0 {
         return Err(corrupt(format!(
-            "shape {shape:?}, expected (demos, steps, 7)"
+            "shape {shape:?}, expected (demos, steps, 7) with demos, steps >= 1"
         )));
     }
-    let values: Vec<f64> = npy.into_vec().map_err(|e| corrupt(e.to_string()))?;
-    let (demos, steps) = (shape[0] as usize, shape[1] as usize);
-    if values.len() != demos * steps * 7 {
-        return Err(corrupt(format!(
-            "{} values for shape {shape:?}",
-            values.len()
-        )));
-    }
+    let values = npy.values;
+    let (demos, steps) = (shape[0], shape[1]);
     let mut out = Vec::with_capacity(demos);
     for d in 0..demos {
         let mut positions = Vec::with_capacity(steps);
         let mut orientations = Vec::with_capacity(steps);
         for s in 0..steps {
             let r = &values[(d * steps + s) * 7..(d * steps + s + 1) * 7];
-            if r.iter().any(|v| !v.is_finite()) {
-                return Err(corrupt(format!("demo {d}, step {s}: non-finite value")));
+            if let Some(k) = r.iter().position(|v| !v.is_finite()) {
+                const NAMES: [&str; 7] = ["px", "py", "pz", "qw", "qx", "qy", "qz"];
+                return Err(corrupt(format!(
+                    "demo {d}, step {s}: {} is not finite ({})",
+                    NAMES[k], r[k]
+                )));
             }
             let q = Quaternion::new(r[3], r[4], r[5], r[6]);
             if (q.norm() - 1.0).abs() > 1e-3 {

@@ -48,4 +48,22 @@ pub enum Error {
         /// What is wrong.
         reason: String,
     },
+    /// A file is larger than any dataset file this crate reads.
+    #[error("{path} is {bytes} bytes, over the limit of {limit} bytes for a dataset file")]
+    TooLarge {
+        /// The file.
+        path: PathBuf,
+        /// Its size.
+        bytes: u64,
+        /// [`crate::MAX_FILE_BYTES`].
+        limit: usize,
+    },
+    /// The local data folder (`--data-dir` / `DSREACH_DATA_DIR`) is not a folder.
+    #[error("the data folder {path} (--data-dir / DSREACH_DATA_DIR) {problem}")]
+    DataDirNotAFolder {
+        /// The path given.
+        path: PathBuf,
+        /// What is there instead: "is a file, not a folder" or "does not exist".
+        problem: &'static str,
+    },
 }

@@ -1,5 +1,7 @@
-//! The LASA Handwriting Dataset: original MATLAB v5 files, converted to SI at load time.
+//! The LASA Handwriting Dataset: original MATLAB level-5 files (read by our own `mat5` reader),
+//! converted to SI at load time.
 
+use crate::mat5::{Array, Defect, MatFile};
 use crate::source::{Dataset, Provenance, Source};
 use crate::Error;
 use nalgebra::Vector2;
@@ -87,43 +89,81 @@ pub fn load_lasa(name: &str, source: &Source) -> Result<LasaShape, Error> {
 }
 
 /// Parses a LASA `.mat` file's bytes (`file` names it in errors): the cell array `demos` of
-/// structs with `pos`, `vel` (2 x n, mm and mm/s) and `t` (1 x n, s), and `dt`.
+/// structs with `pos`, `vel` (2 x n, mm and mm/s) and `t` (1 x n, s, increasing), and the scalar
+/// `dt` (s, positive).
+///
+/// Any malformed input (truncated, not a level-5 MAT file, a missing or misshapen variable,
+/// non-finite values, lengths that the bytes cannot hold, more than
+/// [`MAX_DECOMPRESSED_BYTES`](crate::MAX_DECOMPRESSED_BYTES) once decompressed) is
+/// [`Error::Corrupt`] with a one-line reason; nothing panics and nothing is printed.
 pub fn parse_lasa(bytes: &[u8], file: &str) -> Result<(Vec<Demonstration>, f64), Error> {
+    if bytes.len() > crate::MAX_FILE_BYTES {
+        return Err(Error::TooLarge {
+            path: file.into(),
+            bytes: bytes.len() as u64,
+            limit: crate::MAX_FILE_BYTES,
+        });
+    }
     let corrupt = |reason: String| Error::Corrupt {
         file: file.to_string(),
         format: "LASA MAT v5",
         reason,
     };
-    // The MAT parser is a dependency; a malformed file must still be a typed error, so a panic
-    // inside it is caught and reported as corruption.
-    let parsed = std::panic::catch_unwind(|| matrw::load_matfile_from_u8(bytes))
-        .map_err(|_| corrupt("the MAT parser failed on this input".into()))?;
-    let mat = parsed.map_err(|e| corrupt(format!("{e:?}")))?;
-    let demos = &mat["demos"];
-    let count = demos.dim().iter().product::<usize>();
-    if count == 0 {
-        return Err(corrupt("no `demos` cell array".into()));
-    }
-    let mut out = Vec::with_capacity(count);
-    for k in 0..count {
-        let d = &demos[k];
-        let field = |name: &str| -> Result<Vec<f64>, Error> {
-            d[name]
-                .to_vec_f64()
-                .ok_or_else(|| corrupt(format!("demonstration {k} has no numeric `{name}`")))
+    let from = |d: Defect| corrupt(d.0);
+    let mat = MatFile::parse(bytes).map_err(from)?;
+    let variable = |name: &str| -> Result<Array<'_>, Error> {
+        match mat.variable(name) {
+            Some(v) => v.map_err(from),
+            None => Err(corrupt(format!(
+                "no variable `{name}` (the file holds: {})",
+                match mat.names() {
+                    names if names.is_empty() => "nothing".to_string(),
+                    names => names.join(", "),
+                }
+            ))),
+        }
+    };
+    let demos = variable("demos")?;
+    let mut out = Vec::new();
+    for (k, cell) in demos.cells("`demos`").map_err(from)?.enumerate() {
+        let cell = cell.map_err(from)?;
+        let what = format!("demonstration {k}");
+        let field = |name: &str, rows: usize| -> Result<(Vec<f64>, usize), Error> {
+            let place = format!("{what}: `{name}`");
+            let array = cell
+                .field(0, name, &what)
+                .map_err(from)?
+                .ok_or_else(|| corrupt(format!("{what} has no field `{name}`")))?;
+            let values = array.numbers(&place).map_err(from)?;
+            if array.dims.len() != 2 || array.dims[0] != rows {
+                return Err(corrupt(format!(
+                    "{place} has dimensions {:?}, expected {rows} x n",
+                    array.dims
+                )));
+            }
+            if let Some(i) = values.iter().position(|v| !v.is_finite()) {
+                return Err(corrupt(format!(
+                    "{place}: value {i} is not finite ({})",
+                    values[i]
+                )));
+            }
+            Ok((values, array.dims[1]))
         };
-        let (pos, vel, t) = (field("pos")?, field("vel")?, field("t")?);
-        let n = t.len();
-        if n < 2 || pos.len() != 2 * n || vel.len() != 2 * n {
+        let (t, n) = field("t", 1)?;
+        let (pos, n_pos) = field("pos", 2)?;
+        let (vel, n_vel) = field("vel", 2)?;
+        if n < 2 || n_pos != n || n_vel != n {
             return Err(corrupt(format!(
-                "demonstration {k}: pos has {}, vel {}, t {} values (expected 2n, 2n, n)",
-                pos.len(),
-                vel.len(),
-                n
+                "{what}: `t` has {n} samples, `pos` {n_pos}, `vel` {n_vel} (expected the same n >= 2)"
             )));
         }
-        if pos.iter().chain(&vel).chain(&t).any(|v| !v.is_finite()) {
-            return Err(corrupt(format!("demonstration {k} has non-finite values")));
+        if let Some(i) = t.windows(2).position(|w| w[1] <= w[0]) {
+            return Err(corrupt(format!(
+                "{what}: `t` does not increase at sample {} ({} then {})",
+                i + 1,
+                t[i],
+                t[i + 1]
+            )));
         }
         // Column-major 2 x n: (x_i, y_i) are consecutive.
         let to_points = |v: &[f64]| {
@@ -137,8 +177,26 @@ pub fn parse_lasa(bytes: &[u8], file: &str) -> Result<(Vec<Demonstration>, f64),
             velocities: to_points(&vel),
         });
     }
-    let dt = mat["dt"]
-        .to_f64()
-        .ok_or_else(|| corrupt("no scalar `dt`".into()))?;
+    if out.is_empty() {
+        return Err(corrupt(format!(
+            "`demos` holds no demonstration (dimensions {:?})",
+            demos.dims
+        )));
+    }
+    let dt_array = variable("dt")?;
+    let dt = match dt_array.numbers("`dt`").map_err(from)?.as_slice() {
+        [dt] if dt.is_finite() && *dt > 0.0 => *dt,
+        [dt] => {
+            return Err(corrupt(format!(
+                "`dt` is {dt}, expected a positive time step (s)"
+            )))
+        }
+        values => {
+            return Err(corrupt(format!(
+                "`dt` has {} values, expected one",
+                values.len()
+            )))
+        }
+    };
     Ok((out, dt))
 }

@@ -12,7 +12,14 @@
 //! `<dir>/clfd/<task>.npy`), else in the cache (`DSREACH_CACHE_DIR`, else `$XDG_CACHE_HOME/dsreach`
 //! or `~/.cache/dsreach`), else downloads it once from the dataset's official repository into
 //! the cache. Every file is checked against the SHA-256 of the known copies: a mismatch warns and
-//! names the file ([`Checksum::Mismatch`]). Offline with nothing cached is a clear error.
+//! names the file ([`Checksum::Mismatch`]). Offline with nothing cached is a clear error, and so
+//! is a data folder that is a file or does not exist ([`Error::DataDirNotAFolder`]).
+//!
+//! The readers are written here (a level-5 MAT reader and an NPY reader) and never trust a
+//! header: every declared length, dimension and shape is checked, without overflow, against the
+//! bytes really present before anything is allocated, files are at most [`MAX_FILE_BYTES`] and
+//! MAT decompression stops at [`MAX_DECOMPRESSED_BYTES`]. Any malformed file is
+//! [`Error::Corrupt`] naming the file and the defect in one line; nothing panics or prints.
 //!
 //! Invariant: this crate (with franka-bridge) is the only one that does file or network I/O.
 //!
@@ -29,9 +36,16 @@ mod checksums;
 mod clfd;
 mod error;
 mod lasa;
+mod mat5;
+mod npy;
 mod source;
+
+/// The largest dataset file read or downloaded (64 MiB; the largest known file, a CLFD task, is
+/// about 0.5 MB): a larger file is [`Error::TooLarge`] before anything is read into memory.
+pub const MAX_FILE_BYTES: usize = 64 * 1024 * 1024;
 
 pub use clfd::{load_clfd, parse_clfd, PoseDemonstration, CLFD_TASKS, CLFD_UNIT};
 pub use error::Error;
 pub use lasa::{load_lasa, parse_lasa, Demonstration, LasaShape, LASA_SHAPES, LASA_UNIT};
+pub use mat5::MAX_DECOMPRESSED_BYTES;
 pub use source::{Checksum, Dataset, Provenance, Source};

@@ -1,7 +1,8 @@
 //! Where dataset files come from: a local folder, the cache, or a first-use download.
 
-use crate::{checksums, Error};
+use crate::{checksums, Error, MAX_FILE_BYTES};
 use sha2::{Digest, Sha256};
+use std::io::Read;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Duration;
@@ -126,9 +127,36 @@ impl Source {
             .unwrap_or_else(|| dataset.default_base_url().to_string())
     }
 
+    /// Checks the local data folder, if one is set: it must be an existing folder
+    /// ([`Error::DataDirNotAFolder`] otherwise). [`Source::fetch`] calls it first; callers may call
+    /// it up front to report a wrong `--data-dir` before any work.
+    pub fn check_data_dir(&self) -> Result<(), Error> {
+        let Some(dir) = &self.data_dir else {
+            return Ok(());
+        };
+        let problem = match std::fs::metadata(dir) {
+            Ok(m) if m.is_dir() => return Ok(()),
+            Ok(_) => "is a file, not a folder",
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => "does not exist",
+            Err(source) => {
+                return Err(Error::Io {
+                    path: dir.clone(),
+                    source,
+                })
+            }
+        };
+        Err(Error::DataDirNotAFolder {
+            path: dir.clone(),
+            problem,
+        })
+    }
+
     /// The bytes of `file` of `dataset`: from the local folder, else the cache, else downloaded
-    /// into the cache. Each is checked against the known checksum.
+    /// into the cache. Each is checked against the known checksum. A local folder that is not a
+    /// folder is an error ([`Source::check_data_dir`]); one without the dataset's subfolder or
+    /// file falls through to the cache. Files over [`MAX_FILE_BYTES`] are [`Error::TooLarge`].
     pub fn fetch(&self, dataset: Dataset, file: &str) -> Result<(Vec<u8>, Provenance), Error> {
+        self.check_data_dir()?;
         let mut searched = Vec::new();
         let mut candidates = Vec::new();
         if let Some(dir) = &self.data_dir {
@@ -191,11 +219,31 @@ impl Source {
     }
 }
 
+/// Reads a file of at most [`MAX_FILE_BYTES`] (reading one byte past the limit at most, so a
+/// file that grows while read is caught too).
 fn read(path: &Path) -> Result<Vec<u8>, Error> {
-    std::fs::read(path).map_err(|source| Error::Io {
+    let io = |source| Error::Io {
         path: path.to_path_buf(),
         source,
-    })
+    };
+    let file = std::fs::File::open(path).map_err(io)?;
+    let too_large = |bytes: u64| Error::TooLarge {
+        path: path.to_path_buf(),
+        bytes,
+        limit: MAX_FILE_BYTES,
+    };
+    let size = file.metadata().map_err(io)?.len();
+    if size > MAX_FILE_BYTES as u64 {
+        return Err(too_large(size));
+    }
+    let mut bytes = Vec::with_capacity(size as usize);
+    file.take(MAX_FILE_BYTES as u64 + 1)
+        .read_to_end(&mut bytes)
+        .map_err(io)?;
+    if bytes.len() > MAX_FILE_BYTES {
+        return Err(too_large(bytes.len() as u64));
+    }
+    Ok(bytes)
 }
 
 fn check(dataset: Dataset, file: &str, bytes: &[u8], path: &Path) -> Checksum {
@@ -241,7 +289,7 @@ fn download(url: &str) -> Result<Vec<u8>, String> {
     response
         .body_mut()
         .with_config()
-        .limit(64 * 1024 * 1024)
+        .limit(MAX_FILE_BYTES as u64)
         .read_to_vec()
         .map_err(|e| e.to_string())
 }

@@ -1,5 +1,6 @@
 //! Integration tests of datasets on the real files (the folder named by DSREACH_DATA_DIR, which
-//! .ci/run points at ../shared/data) and of the download path against a loopback HTTP server.
+//! .ci/run points at ../shared/data), of the download path against a loopback HTTP server, and
+//! (`bad_input`) of forged and malformed files.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use datasets::{
@@ -236,3 +237,4 @@ fn first_use_download_from_a_loopback_server_then_the_cache() {
         "{text}"
     );
 }
+mod bad_input;
