@@ -3,13 +3,17 @@
 //! The filtered system x_dot = f(x) + u(x) (paper, Sec. "The Safety Filter") is integrated either
 //! with classical RK4 at a fixed step, the filter evaluated at every stage ([`simulate`]), or as a
 //! sampled-data loop: the filter runs at a control rate and its output is held (zero-order hold)
-//! while the plant is integrated at a finer step ([`simulate_sampled`]). Traces record every step;
+//! while the plant is integrated at a finer step ([`simulate_sampled`]). Traces record every step
+//! and the lowest h met at any RK4 stage ([`Trace::lowest_safety`]);
 //! [`Metrics`] computes the numbers of Table I (intervention rate, total effort, peak correction,
 //! path deviation) and of the SE(3) table (intervention lead, correction-active fraction, boundary
 //! distance, RMS command jerk), plus minimum h and goal reaching.
 //!
-//! A run never panics: a filter error ends it with [`RunOutcome::Failed`] and the trace keeps
-//! everything computed before. Pure maths: time is simulated, no clock is read.
+//! A run never panics, hangs or exhausts memory: settings are validated up front (typed
+//! [`Error`]s; a run takes at most [`MAX_STEPS`] steps) and traces grow as the run goes. A filter
+//! error ends a run with [`RunOutcome::Failed`], a NaN or infinite state, velocity or h with
+//! [`RunOutcome::NotFinite`], and the trace keeps everything computed before. Pure maths: time is
+//! simulated, no clock is read.
 //!
 //! # Examples
 //! ```
@@ -34,6 +38,6 @@ mod sim;
 
 pub use metrics::{MetricSettings, Metrics};
 pub use sim::{
-    simulate, simulate_sampled, Error, Hold, RunOutcome, RunSettings, Sample, SampledSettings,
-    Trace,
+    simulate, simulate_sampled, Error, Hold, LowestSafety, RunOutcome, RunSettings, Sample,
+    SampledSettings, Trace, MAX_STEPS,
 };

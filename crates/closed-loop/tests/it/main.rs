@@ -1,7 +1,9 @@
 //! Integration tests of closed-loop: the integrators against exact flows, the metrics against
-//! hand computations, and the paper's claims (grazing, head-on, Monte Carlo safety).
+//! hand computations, the paper's claims (grazing, head-on, Monte Carlo safety at every RK4
+//! stage) and bad input (typed errors or documented outcomes, never a panic or a hang).
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+mod bad_input;
 mod claims;
 mod monte_carlo;
 mod sim;

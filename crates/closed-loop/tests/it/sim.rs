@@ -1,10 +1,13 @@
+//! The integrators against exact flows, the lowest h over RK4 stages, the metrics against hand
+//! computations.
+
 use closed_loop::{
     simulate, simulate_sampled, Error, Hold, MetricSettings, Metrics, RunOutcome, RunSettings,
-    SampledSettings, Trace,
+    SampledSettings,
 };
-use ds_models::{Flow, SpiralDs, SpiralSettings};
-use geometry::Ball;
-use nalgebra::Vector2;
+use ds_models::{DynamicalSystem, Flow, LinearDs, SpiralDs, SpiralSettings};
+use geometry::{Ball, SafetyFunction};
+use nalgebra::{Matrix2, Vector2};
 use safety_qp::{FilterOutcome, FilterStatus, Nominal, SafetyFilter};
 
 fn spiral() -> SpiralDs {
@@ -52,6 +55,17 @@ fn rk4_and_sampled_runs_follow_the_exact_flow() {
     };
     let trace = simulate_sampled(&ds, &nominal, &far_ball(), x0, &sampled).unwrap();
     assert_eq!(trace.samples.len(), 6001);
+    // A sampled run's lowest h is the lowest over its plant steps (the samples).
+    let lowest = trace.lowest_safety.unwrap();
+    let first_min = trace
+        .samples
+        .iter()
+        .min_by(|a, b| a.safety.total_cmp(&b.safety))
+        .unwrap();
+    assert_eq!(
+        (lowest.value, lowest.time, lowest.state),
+        (first_min.safety, first_min.time, first_min.state)
+    );
     let worst = trace
         .samples
         .iter()
@@ -205,9 +219,24 @@ fn metrics_match_hand_computation() {
         ),
         (0.0, 0.0, 0.0, None)
     );
-    // Jerk of a smooth command is close to the analytic third derivative of the spiral,
-    // |x'''| = |A^3 x| = (sigma^2 + omega^2)^{3/2} |x| with the state norm decaying.
-    assert!(z.jerk_rms > 0.0 && z.jerk_rms < 4.25f64.powf(1.5) * 2.0 + 1e-6);
+    // The jerk of the nominal command c = f(x) = A x is the analytic third derivative
+    // x''' = A^3 x = f(f(f(x))) (a linear DS with the attractor at 0): the second difference
+    // over dt^2 is within dt^2 / 12 |A|^2 (relative 4e-5 here) of it, sample by sample.
+    let n = nominal.samples.len();
+    let analytic = (nominal.samples[1..n - 1]
+        .iter()
+        .map(|s| {
+            ds.velocity(&ds.velocity(&ds.velocity(&s.state)))
+                .norm_squared()
+        })
+        .sum::<f64>()
+        / (n - 2) as f64)
+        .sqrt();
+    assert!(
+        (z.jerk_rms - analytic).abs() < 1e-4 * analytic,
+        "jerk {} against {analytic}",
+        z.jerk_rms
+    );
 }
 
 #[test]
@@ -215,11 +244,14 @@ fn settings_are_validated() {
     let ds = spiral();
     let nominal = Nominal::new(&ds, far_ball());
     let x0 = Vector2::new(1.0, 0.0);
-    assert!(matches!(
+    assert_eq!(
         simulate(&ds, &nominal, x0, &RunSettings { step: 0.0, ..RUN }),
-        Err(Error::NotPositive { .. })
-    ));
-    assert!(matches!(
+        Err(Error::NotPositive {
+            what: "step",
+            value: 0.0
+        })
+    );
+    assert_eq!(
         simulate(
             &ds,
             &nominal,
@@ -229,12 +261,14 @@ fn settings_are_validated() {
                 ..RUN
             }
         ),
-        Err(Error::NotFinite { .. })
-    ));
-    assert!(matches!(
+        Err(Error::NotFinite { what: "duration" })
+    );
+    assert_eq!(
         simulate(&ds, &nominal, Vector2::new(f64::NAN, 0.0), &RUN),
-        Err(Error::NotFinite { .. })
-    ));
+        Err(Error::NotFinite {
+            what: "initial state"
+        })
+    );
     let sampled = SampledSettings {
         plant_step: 0.003,
         control_period: 0.01,
@@ -244,9 +278,65 @@ fn settings_are_validated() {
         stop_at_goal: true,
         stall_speed: 0.0,
     };
-    assert!(matches!(
+    assert_eq!(
         simulate_sampled(&ds, &nominal, &far_ball(), x0, &sampled),
-        Err(Error::PeriodNotMultiple { .. })
-    ));
-    let _: Option<Trace<2>> = None;
+        Err(Error::PeriodNotMultiple {
+            period: 0.01,
+            step: 0.003
+        })
+    );
+    // A zero stall speed is allowed (stalled: no decrease of the distance at all).
+    assert_eq!(
+        SampledSettings {
+            plant_step: 0.001,
+            ..sampled
+        }
+        .validate(),
+        Ok(())
+    );
+}
+
+/// The RK4 stage states of the step from x under x_dot = f(x), written out independently.
+fn stage_states(ds: &LinearDs<2>, x: Vector2<f64>, h: f64) -> [Vector2<f64>; 4] {
+    let k1 = ds.velocity(&x);
+    let y2 = x + 0.5 * h * k1;
+    let y3 = x + 0.5 * h * ds.velocity(&y2);
+    let y4 = x + h * ds.velocity(&y3);
+    [x, y2, y3, y4]
+}
+
+#[test]
+fn lowest_safety_sees_a_collision_inside_an_rk4_step() {
+    // x(t) = 2 e^{-t} on the axis at a step of 0.25 s: the second stage of the first step is
+    // x0 + 0.125 f(x0) = (1.75, 0), the centre of a thin ball that no step start enters.
+    let ds = LinearDs::new(-Matrix2::identity(), Vector2::zeros()).unwrap();
+    let ball = Ball::new(Vector2::new(1.75, 0.0), 0.05).unwrap();
+    let settings = RunSettings {
+        step: 0.25,
+        duration: 2.0,
+        goal_tolerance: 0.01,
+        stop_at_goal: false,
+        stall_speed: 1e-3,
+    };
+    let x0 = Vector2::new(2.0, 0.0);
+    let trace = simulate(&ds, &Nominal::new(&ds, ball), x0, &settings).unwrap();
+    let min_sample = trace
+        .samples
+        .iter()
+        .map(|s| s.safety)
+        .fold(f64::INFINITY, f64::min);
+    assert!(min_sample > 0.1, "{min_sample}");
+    let lowest = trace.lowest_safety.unwrap();
+    assert_eq!(lowest.value, -0.05);
+    assert_eq!(lowest.time, 0.125);
+    assert_eq!(lowest.state, Vector2::new(1.75, 0.0));
+    // Against the stage states recomputed from every step start (the last is not integrated).
+    let n = trace.samples.len();
+    let independent = trace.samples[..n - 1]
+        .iter()
+        .flat_map(|s| stage_states(&ds, s.state, settings.step))
+        .chain([trace.samples[n - 1].state])
+        .map(|y| ball.value(&y))
+        .fold(f64::INFINITY, f64::min);
+    assert_eq!(independent, lowest.value);
 }
