@@ -1,6 +1,6 @@
 //! The paper's claims on fixed cases (Table I grazing case, head-on stall) with asserted numbers.
 
-use closed_loop::{simulate, MetricSettings, Metrics, RunOutcome, RunSettings};
+use closed_loop::{simulate, MetricSettings, Metrics, RunOutcome, RunSettings, Trace};
 use ds_models::{Flow, LinearDs, SpiralDs, SpiralSettings};
 use geometry::{Ball, SafetyFunction};
 use nalgebra::{Matrix2, Vector2};
@@ -9,6 +9,11 @@ use safety_qp::{
     CbfOnH, CbfOnHSettings, CbfOnV, CbfOnVSettings, InfeasiblePolicy, ModulationFilter,
     ModulationSettings, Nominal, StackedFilter, StackedSettings, TailEffect,
 };
+
+/// The lowest h over every RK4 stage of a run.
+fn lowest(trace: &Trace<2>) -> f64 {
+    trace.lowest_safety.unwrap().value
+}
 
 const METRICS: MetricSettings = MetricSettings {
     intervention_threshold: 1e-9,
@@ -57,6 +62,8 @@ fn grazing_spiral_cbf_on_v_never_intervenes_the_baselines_do() {
         clearance > 0.0 && clearance < 0.03 * 0.3 + 1e-4,
         "nominal clearance {clearance}"
     );
+    // Inside the steps too, the nominal arc stays out of the ball.
+    assert!(lowest(&nominal) > 0.0 && lowest(&nominal) <= clearance);
 
     let value = ClosedFormValue::new(&ds, ball, ClosedFormSettings::default()).unwrap();
     let on_v = CbfOnV::new(
@@ -79,32 +86,29 @@ fn grazing_spiral_cbf_on_v_never_intervenes_the_baselines_do() {
         .iter()
         .zip(&nominal.samples)
         .all(|(a, b)| a.state == b.state));
+    assert_eq!(run.lowest_safety, nominal.lowest_safety);
 
     let on_h = CbfOnH::new(&ds, ball, CbfOnHSettings { safety_gain: 1.0 }).unwrap();
-    let m_h = Metrics::of(
-        &simulate(&ds, &on_h, x0, &settings).unwrap(),
-        &nominal,
-        &METRICS,
-    );
+    let run_h = simulate(&ds, &on_h, x0, &settings).unwrap();
+    let m_h = Metrics::of(&run_h, &nominal, &METRICS);
     assert!(
         m_h.intervention_rate > 0.0 && m_h.path_deviation > 0.0,
         "{m_h:?}"
     );
     assert!(m_h.min_safety >= 0.0);
+    assert!(lowest(&run_h) >= 0.0, "{}", lowest(&run_h));
 
     for tail in [TailEffect::Removed, TailEffect::Present] {
         let modulation =
             ModulationFilter::new(&ds, vec![ball], ModulationSettings { tail_effect: tail })
                 .unwrap();
-        let m_m = Metrics::of(
-            &simulate(&ds, &modulation, x0, &settings).unwrap(),
-            &nominal,
-            &METRICS,
-        );
+        let run_m = simulate(&ds, &modulation, x0, &settings).unwrap();
+        let m_m = Metrics::of(&run_m, &nominal, &METRICS);
         assert!(
             m_m.intervention_rate > 0.0 && m_m.path_deviation > 0.0,
             "{tail:?}: {m_m:?}"
         );
+        assert!(lowest(&run_m) >= 0.0, "{tail:?}: {}", lowest(&run_m));
     }
 }
 
@@ -149,14 +153,25 @@ fn head_on_baselines_stall_the_stacked_filter_reaches_the_goal() {
         "{:?}",
         trace.final_state()
     );
-    assert!(!matches!(trace.outcome, RunOutcome::Reached { .. }));
+    assert!(
+        matches!(trace.outcome, RunOutcome::Stalled { .. }),
+        "{:?}",
+        trace.outcome
+    );
 
-    // Off the line by 1e-2 both baselines escape (MATH-NOTES).
+    // Off the line by 1e-2 both baselines escape (docs/math.md, "Ties and head-on").
     let off = Vector2::new(4.0, 1e-2);
-    assert!(matches!(
-        simulate(&ds, &on_h, off, &settings).unwrap().outcome,
-        RunOutcome::Reached { .. }
-    ));
+    for escaped in [
+        simulate(&ds, &on_h, off, &settings).unwrap(),
+        simulate(&ds, &modulation, off, &settings).unwrap(),
+    ] {
+        assert!(
+            matches!(escaped.outcome, RunOutcome::Reached { .. }),
+            "{:?}",
+            escaped.outcome
+        );
+        assert!(lowest(&escaped) > 0.0, "{}", lowest(&escaped));
+    }
 
     let value = ClosedFormValue::new(&ds, ball, ClosedFormSettings::default()).unwrap();
     let stacked = StackedFilter::new(
@@ -180,6 +195,9 @@ fn head_on_baselines_stall_the_stacked_filter_reaches_the_goal() {
         .map(|s| ball.value(&s.state))
         .fold(f64::INFINITY, f64::min);
     assert!(min_h > 0.0, "min h {min_h}");
-    assert!(time < 20.0);
+    assert!(lowest(&trace) > 0.0 && lowest(&trace) <= min_h);
+    // The detour around the ball costs about a second over the nominal ln(4 / 0.05) = 4.38 s
+    // (5.35 s measured).
+    assert!(time < 6.0, "goal at {time} s");
     println!("stacked head-on: goal at {time:.2} s, min h {min_h:.3}");
 }

@@ -1,4 +1,5 @@
-//! Monte Carlo: 10,000 random starts and obstacles under the stacked filter never collide.
+//! Monte Carlo: 10,000 random starts and obstacles under the stacked filter never collide, at any
+//! RK4 stage, and the runs end as expected for their class of start.
 
 use closed_loop::{simulate, RunOutcome, RunSettings};
 use ds_models::{SpiralDs, SpiralSettings};
@@ -8,27 +9,48 @@ use rand::{rngs::SmallRng, Rng, SeedableRng};
 use reach_value::{ClosedFormSettings, ClosedFormValue, ValueFunction};
 use safety_qp::{InfeasiblePolicy, StackedFilter, StackedSettings};
 
-/// Collision tolerance: min h >= -1e-6 at every integration step.
+/// Collision tolerance: h >= -1e-6 at every RK4 stage of every step.
 const COLLISION_TOLERANCE: f64 = 1e-6;
 
-struct Tally {
-    runs: usize,
-    unsafe_starts: usize,
+/// How the runs from one class of start ended.
+#[derive(Clone, Copy, Debug, Default)]
+struct Outcomes {
     reached: usize,
-    not_reached: Vec<String>,
+    stalled: usize,
+    timed_out: usize,
     /// Largest attractor-to-obstacle clearance ||c|| - r among the runs that missed the goal.
     worst_clearance: f64,
+}
+
+impl Outcomes {
+    fn runs(&self) -> usize {
+        self.reached + self.stalled + self.timed_out
+    }
+
+    fn add(&mut self, other: &Outcomes) {
+        self.reached += other.reached;
+        self.stalled += other.stalled;
+        self.timed_out += other.timed_out;
+        self.worst_clearance = self.worst_clearance.max(other.worst_clearance);
+    }
+}
+
+struct Tally {
+    /// Starts with V(x0) >= 0.
+    safe: Outcomes,
+    /// Starts with V(x0) < 0 (outside the obstacle).
+    unsafe_: Outcomes,
+    not_reached: Vec<String>,
+    /// The lowest h over every RK4 stage of every run.
     min_h: f64,
 }
 
 fn batch(seed: u64, runs: usize) -> Tally {
     let mut rng = SmallRng::seed_from_u64(seed);
     let mut t = Tally {
-        runs: 0,
-        unsafe_starts: 0,
-        reached: 0,
+        safe: Outcomes::default(),
+        unsafe_: Outcomes::default(),
         not_reached: vec![],
-        worst_clearance: 0.0,
         min_h: f64::INFINITY,
     };
     let settings = RunSettings {
@@ -38,7 +60,7 @@ fn batch(seed: u64, runs: usize) -> Tally {
         stop_at_goal: true,
         stall_speed: 1e-2,
     };
-    while t.runs < runs {
+    while t.safe.runs() + t.unsafe_.runs() < runs {
         let ds = SpiralDs::new(SpiralSettings {
             decay_rate: rng.random_range(0.3..1.0),
             angular_rate: rng.random_range(-2.5..2.5),
@@ -54,9 +76,7 @@ fn batch(seed: u64, runs: usize) -> Tally {
             continue; // starts must be outside the obstacle
         }
         let value = ClosedFormValue::new(&ds, ball, ClosedFormSettings::default()).unwrap();
-        if value.evaluate(&x0).unwrap().value < 0.0 {
-            t.unsafe_starts += 1;
-        }
+        let from_safe = value.evaluate(&x0).unwrap().value >= 0.0;
         let gains = StackedSettings {
             value_gain: rng.random_range(0.5..3.0),
             safety_gain: rng.random_range(0.5..3.0),
@@ -64,22 +84,39 @@ fn batch(seed: u64, runs: usize) -> Tally {
         };
         let filter = StackedFilter::new(&ds, &value, ball, gains).unwrap();
         let trace = simulate(&ds, &filter, x0, &settings).unwrap();
-        for s in &trace.samples {
-            let h = ball.value(&s.state);
-            t.min_h = t.min_h.min(h);
-            assert!(
-                h >= -COLLISION_TOLERANCE,
-                "collision h = {h} at t = {} from {x0:?}, {ball:?}, {ds:?}",
-                s.time
-            );
-        }
+        // The lowest h over every RK4 stage, which includes every step start.
+        let lowest = trace.lowest_safety.unwrap();
+        let min_sample = trace
+            .samples
+            .iter()
+            .map(|s| ball.value(&s.state))
+            .fold(f64::INFINITY, f64::min);
+        assert!(lowest.value <= min_sample, "{lowest:?} above {min_sample}");
+        assert!(
+            lowest.value >= -COLLISION_TOLERANCE,
+            "collision h = {} at t = {} (RK4 stage state {:?}) from {x0:?}, {ball:?}, {ds:?}",
+            lowest.value,
+            lowest.time,
+            lowest.state
+        );
+        t.min_h = t.min_h.min(lowest.value);
+        let class = if from_safe {
+            &mut t.safe
+        } else {
+            &mut t.unsafe_
+        };
         match &trace.outcome {
-            RunOutcome::Reached { .. } => t.reached += 1,
-            RunOutcome::Failed { .. } => panic!("filter failed: {:?}", trace.outcome),
-            other => {
-                t.worst_clearance = t.worst_clearance.max(d - r);
+            RunOutcome::Reached { .. } => class.reached += 1,
+            RunOutcome::Stalled { .. } | RunOutcome::TimedOut { .. } => {
+                if matches!(trace.outcome, RunOutcome::Stalled { .. }) {
+                    class.stalled += 1;
+                } else {
+                    class.timed_out += 1;
+                }
+                class.worst_clearance = class.worst_clearance.max(d - r);
                 t.not_reached.push(format!(
-                "{other:?} from {x0:?} around {ball:?}, {:?}, {gains:?}, infeasible ticks {}, last {:?}",
+                "{:?} from {x0:?} (V >= 0: {from_safe}) around {ball:?}, {:?}, {gains:?}, infeasible ticks {}, last {:?}",
+                trace.outcome,
                 ds.settings(),
                 trace.infeasible_ticks,
                 trace.samples[trace.samples.len() - 3..]
@@ -88,8 +125,8 @@ fn batch(seed: u64, runs: usize) -> Tally {
                     .collect::<Vec<_>>()
                 ))
             }
+            other => panic!("the run from {x0:?} ended with {other:?}"),
         }
-        t.runs += 1;
     }
     t
 }
@@ -102,43 +139,40 @@ fn stacked_filter_never_collides_on_10000_random_runs() {
             .collect();
         handles.into_iter().map(|h| h.join().unwrap()).collect()
     });
-    let runs: usize = tallies.iter().map(|t| t.runs).sum();
-    let unsafe_starts: usize = tallies.iter().map(|t| t.unsafe_starts).sum();
-    let reached: usize = tallies.iter().map(|t| t.reached).sum();
-    let not_reached: Vec<&String> = tallies.iter().flat_map(|t| &t.not_reached).collect();
+    let (mut safe, mut unsafe_) = (Outcomes::default(), Outcomes::default());
+    for t in &tallies {
+        safe.add(&t.safe);
+        unsafe_.add(&t.unsafe_);
+    }
+    let runs = safe.runs() + unsafe_.runs();
     let min_h = tallies
         .iter()
         .map(|t| t.min_h)
         .fold(f64::INFINITY, f64::min);
-    let worst_clearance = tallies
-        .iter()
-        .map(|t| t.worst_clearance)
-        .fold(0.0, f64::max);
-    let stalled = not_reached
-        .iter()
-        .filter(|r| r.starts_with("Stalled"))
-        .count();
-    println!("{runs} runs, {unsafe_starts} from V < 0, {reached} reached, min h {min_h:.3e}");
-    println!(
-        "{} missed the goal ({stalled} stalled), the obstacle within {worst_clearance:.2} of the attractor",
-        not_reached.len()
-    );
-    for r in not_reached.iter().take(5) {
+    println!("{runs} runs, min h over every RK4 stage {min_h:.3e}");
+    println!("from V >= 0: {safe:?}");
+    println!("from V < 0: {unsafe_:?}");
+    for r in tallies.iter().flat_map(|t| &t.not_reached).take(5) {
         println!("  not reached: {r}");
     }
     assert_eq!(runs, 10_000);
-    assert!(unsafe_starts > 1000, "{unsafe_starts}");
-    // No collision (asserted per step in `batch`); every run that misses the goal says why
-    // (stalled: a spurious equilibrium of the closed loop, or timed out while still moving), and
-    // such runs are rare: they are runs whose obstacle sits close to the attractor, where no
-    // nominal rollout from outside can pass (see docs/benchmarks.md).
-    assert_eq!(reached + not_reached.len(), runs);
-    assert!(not_reached
-        .iter()
-        .all(|r| r.starts_with("Stalled") || r.starts_with("TimedOut")));
-    assert!(
-        not_reached.len() <= runs / 50,
-        "{} runs missed the goal",
-        not_reached.len()
+    assert!(unsafe_.runs() > 1000, "{unsafe_:?}");
+    // No collision at any RK4 stage (asserted per run in `batch`, and here with the margin
+    // measured: 1.6e-4).
+    assert!(min_h > 0.0, "{min_h}");
+    // From V >= 0 the nominal future is safe and the filter keeps it so: every run reaches the
+    // goal.
+    assert_eq!(
+        (safe.stalled, safe.timed_out),
+        (0, 0),
+        "from V >= 0: {safe:?}"
     );
+    // From V < 0 a run reaches the goal or stalls (a spurious equilibrium of the closed loop:
+    // it chatters in place on the obstacle boundary), never times out while still moving.
+    // Stalls are rare (139 of 2,034 measured, 1.4% of all runs; bound 2%) and happen only with
+    // the obstacle close to the attractor (within 0.76 measured, bound 0.8), where the spiral's
+    // successive turns all cross it (docs/benchmarks.md).
+    assert_eq!(unsafe_.timed_out, 0, "from V < 0: {unsafe_:?}");
+    assert!(unsafe_.stalled <= runs / 50, "from V < 0: {unsafe_:?}");
+    assert!(unsafe_.worst_clearance <= 0.8, "from V < 0: {unsafe_:?}");
 }
