@@ -1,6 +1,8 @@
 //! `cargo xtask fit-lpvds`: learn a certified LPV-DS on a LASA shape and write its model JSON.
 
-use anyhow::{bail, Context, Result};
+use crate::options::{self, Options, Reals};
+use crate::staged::{check_output_file, StagedFiles};
+use anyhow::{Context, Result};
 use datasets::{load_lasa, Source};
 use ds_learn::evaluation::{evaluate, Evaluation};
 use ds_learn::{fit_lpvds, LpvFit, LpvSettings, Stage, Trajectory};
@@ -9,7 +11,10 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 /// A shape's demonstrations as learning data (SI), its sampling interval and where it came from.
-pub fn demonstrations(shape: &str, source: &Source) -> Result<(Vec<Trajectory>, f64, String)> {
+pub fn demonstrations(
+    shape: &str,
+    source: &Source,
+) -> Result<(Vec<Trajectory>, f64, String), datasets::Error> {
     let s = load_lasa(shape, source)?;
     if let datasets::Checksum::Mismatch { .. } = s.provenance.checksum {
         eprintln!(
@@ -36,7 +41,8 @@ pub fn fit(
     settings: &LpvSettings,
     progress: bool,
 ) -> Result<(LpvFit, Evaluation, f64)> {
-    let (demos, dt, _) = demonstrations(shape, source)?;
+    let (demos, dt, _) =
+        demonstrations(shape, source).with_context(|| format!("loading LASA {shape}"))?;
     let start = Instant::now();
     let fit = fit_lpvds(&demos, Vector2::zeros(), settings, &mut |stage| {
         if progress {
@@ -56,42 +62,62 @@ pub fn fit(
     Ok((fit, evaluation, seconds))
 }
 
+/// Usage of the command.
+pub const USAGE: &str =
+    "  fit-lpvds [--shape <LASA shape>] [--out <model.json>] [--data-dir <dir>] [--seed <n>]
+            [--max-k <1..=50>] [--margin <1/s, > 0>] [--direction-weight <0..=1000>]
+      Learn a certified LPV-DS on a LASA shape (default JShape) and write its model JSON
+      (stdout without --out); prints K, fit time and the reproduction metrics. --max-k is
+      the largest K tried, --margin the A-step's stability margin, --direction-weight the
+      weight of velocity directions in the clustering (0: positions only; default: the
+      better of 0.5 and 1.5).";
+
+/// Largest `--max-k`.
+pub const MAX_COMPONENTS: usize = 50;
+
+/// Largest `--direction-weight` (far above it the scaled directions overflow the clustering;
+/// already at 1000 the positions barely count).
+pub const MAX_DIRECTION_WEIGHT: f64 = 1000.0;
+
 /// The command.
 pub fn fit_lpvds_command(args: &[String]) -> Result<()> {
     let mut shape = "JShape".to_string();
     let mut out: Option<PathBuf> = None;
     let mut source = Source::from_env();
     let mut settings = LpvSettings::default();
-    let mut it = args.iter();
-    while let Some(a) = it.next() {
-        match a.as_str() {
-            "--shape" => shape = it.next().context("--shape needs a name")?.clone(),
-            "--out" => out = Some(PathBuf::from(it.next().context("--out needs a file")?)),
-            "--data-dir" => {
-                source = source.with_data_dir(it.next().context("--data-dir needs a folder")?)
-            }
-            "--seed" => settings.gmm.seed = it.next().context("--seed needs a number")?.parse()?,
+    let mut opts = Options::new(args, USAGE);
+    while let Some(flag) = opts.flag()? {
+        match flag {
+            "--shape" => shape = options::lasa_shape(flag, opts.value(flag)?)?,
+            "--out" => out = Some(opts.path(flag)?),
+            "--data-dir" => source = source.with_data_dir(opts.path(flag)?),
+            "--seed" => settings.gmm.seed = options::seed(flag, opts.value(flag)?)?,
             "--max-k" => {
                 settings.gmm.max_components =
-                    it.next().context("--max-k needs a number")?.parse()?
+                    options::count(flag, opts.value(flag)?, 1..=MAX_COMPONENTS)?
             }
             "--margin" => {
-                settings.stability_margin = it.next().context("--margin needs a number")?.parse()?
+                settings.stability_margin = options::real(flag, opts.value(flag)?, Reals::Positive)?
             }
             "--direction-weight" => {
-                let weight = it
-                    .next()
-                    .context("--direction-weight needs a number")?
-                    .parse()?;
+                let weight = options::real(
+                    flag,
+                    opts.value(flag)?,
+                    Reals::NonNegativeAtMost(MAX_DIRECTION_WEIGHT),
+                )?;
                 settings.features = if weight > 0.0 {
                     ds_learn::ClusterFeatures::PositionAndDirection { weight }
                 } else {
                     ds_learn::ClusterFeatures::Position
                 };
             }
-            other => bail!("unknown option `{other}`"),
+            other => return Err(opts.unknown(other)),
         }
     }
+    if let Some(path) = &out {
+        check_output_file(path).context("--out")?;
+    }
+    source.check_data_dir()?;
     let (fit, e, seconds) = fit(&shape, &source, &settings, true)?;
     eprintln!(
         "  {shape}: K = {}, fit {seconds:.2} s, velocity error {:.2} mm/s, RMSE {:.2} mm, DTW {:.2} mm, converged {}",
@@ -104,7 +130,9 @@ pub fn fit_lpvds_command(args: &[String]) -> Result<()> {
     let json = serde_json::to_string_pretty(fit.ds.parameters())? + "\n";
     match out {
         Some(path) => {
-            std::fs::write(&path, json).with_context(|| format!("writing {}", path.display()))?;
+            let mut staged = StagedFiles::new();
+            staged.write(&path, json)?;
+            staged.commit()?;
             eprintln!("  wrote {}", path.display());
         }
         None => print!("{json}"),

@@ -12,7 +12,7 @@ use plotters::prelude::*;
 use plotters::style::{FontStyle, RGBColor};
 use plotters_svg::SVGBackend;
 use reach_value::Grid;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 /// Registers the embedded font as plotters' "sans-serif".
 pub fn register_fonts() -> Result<()> {
@@ -154,21 +154,21 @@ pub struct Figure {
     pub arrangement: Arrangement,
 }
 
-/// Writes `<stem>.png` and `<stem>.svg` into `dir`.
-pub fn save(figure: &Figure, dir: &Path, stem: &str) -> Result<Vec<PathBuf>> {
-    let png = dir.join(format!("{stem}.png"));
-    let svg = dir.join(format!("{stem}.svg"));
+/// Renders the figure to a PNG file at `png` and an SVG file at `svg`.
+pub fn save(figure: &Figure, png: &Path, svg: &Path) -> Result<()> {
     {
-        let root = BitMapBackend::new(&png, figure.size).into_drawing_area();
+        let root = BitMapBackend::new(png, figure.size).into_drawing_area();
         render(&root, figure)?;
-        root.present().map_err(|e| anyhow!("{e:?}"))?;
+        root.present()
+            .map_err(|e| anyhow!("writing {}: {e}", png.display()))?;
     }
     {
-        let root = SVGBackend::new(&svg, figure.size).into_drawing_area();
+        let root = SVGBackend::new(svg, figure.size).into_drawing_area();
         render(&root, figure)?;
-        root.present().map_err(|e| anyhow!("{e:?}"))?;
+        root.present()
+            .map_err(|e| anyhow!("writing {}: {e}", svg.display()))?;
     }
-    Ok(vec![png, svg])
+    Ok(())
 }
 
 fn err<E: std::fmt::Debug>(e: E) -> anyhow::Error {

@@ -3,7 +3,7 @@
 
 use super::scenario::{path_json, raster, round9, run_json};
 use super::Produced;
-use crate::plot::{save, Arrangement, Figure, Line, MapPanel, Marker, MarkerKind, Panel};
+use crate::plot::{Arrangement, Figure, Line, MapPanel, Marker, MarkerKind, Panel};
 use anyhow::Result;
 use closed_loop::{simulate, RunOutcome, RunSettings, Trace};
 use ds_models::LinearDs;
@@ -147,8 +147,7 @@ pub fn runs() -> Result<Vec<MethodRuns>> {
 }
 
 /// Writes `headon.{md,json}` and `headon.{png,svg}`.
-pub fn make(ctx: &super::Context<'_>) -> Result<Produced> {
-    let out = ctx.out;
+pub fn make(ctx: &mut super::Context<'_>) -> Result<Produced> {
     let star = star()?;
     let (far, surface) = starts(&star);
     let methods = runs()?;
@@ -260,8 +259,6 @@ pub fn make(ctx: &super::Context<'_>) -> Result<Produced> {
         panels,
         arrangement: Arrangement::Row,
     };
-    let md_path = out.join("headon.md");
-    let json_path = out.join("headon.json");
     let mut md = String::from("# Head-on behaviour on a star obstacle\n\n| Method | reached | trapped | min h |\n|---|---|---|---|\n");
     for m in &methods {
         // Surface starts lie on {h = 0}, so min h is 0 up to the integration error.
@@ -277,13 +274,12 @@ pub fn make(ctx: &super::Context<'_>) -> Result<Produced> {
         far.len(),
         surface.len()
     ));
-    std::fs::write(&md_path, md)?;
-    std::fs::write(
-        &json_path,
+    ctx.write("headon.md", md)?;
+    ctx.write(
+        "headon.json",
         serde_json::to_string_pretty(&Value::Object(table))? + "\n",
     )?;
-    let mut files = vec![md_path, json_path];
-    files.extend(save(&figure, out, "headon")?);
+    ctx.save(&figure, "headon")?;
     let results = json!({
         "parameters": {
             "ds": {"type": "linear", "A": [[-1.0, 0.0], [0.0, -1.0]], "attractor": [0.0, 0.0]},
@@ -298,7 +294,6 @@ pub fn make(ctx: &super::Context<'_>) -> Result<Produced> {
         "methods": Value::Object(details),
     });
     Ok(Produced {
-        files,
         results,
         skipped: None,
     })

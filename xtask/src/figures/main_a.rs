@@ -7,7 +7,7 @@ use super::scenario::{
 };
 use super::spiral_landscape::{grid, obstacle};
 use super::Produced;
-use crate::plot::{circle, save, Arrangement, Figure, MapPanel, Panel, PALETTE};
+use crate::plot::{circle, Arrangement, Figure, MapPanel, Panel, PALETTE};
 use anyhow::Result;
 use ds_models::DynamicalSystem;
 use nalgebra::Vector2;
@@ -31,8 +31,7 @@ pub fn starts() -> Vec<Vector2<f64>> {
 }
 
 /// Writes `main_a.{png,svg}`.
-pub fn make(ctx: &super::Context<'_>) -> Result<Produced> {
-    let out = ctx.out;
+pub fn make(ctx: &mut super::Context<'_>) -> Result<Produced> {
     let ds = spiral()?;
     let ball = obstacle()?;
     let value = ClosedFormValue::new(&ds, ball, ClosedFormSettings::default())?;
@@ -76,7 +75,7 @@ pub fn make(ctx: &super::Context<'_>) -> Result<Produced> {
         })],
         arrangement: Arrangement::Row,
     };
-    let files = save(&figure, out, "main_a")?;
+    ctx.save(&figure, "main_a")?;
     let results = json!({
         "parameters": {
             "ds": spiral_json(&spiral_settings()),
@@ -89,7 +88,6 @@ pub fn make(ctx: &super::Context<'_>) -> Result<Produced> {
         "starts": per_start,
     });
     Ok(Produced {
-        files,
         results,
         skipped: None,
     })

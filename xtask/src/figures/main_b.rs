@@ -14,7 +14,7 @@ use super::scenario::{
     demonstrations_or_skip, grid_json, raster, round9, run_json, METRICS,
 };
 use super::Produced;
-use crate::plot::{circle, save, Arrangement, Figure, MapPanel, Panel, PALETTE};
+use crate::plot::{circle, Arrangement, Figure, MapPanel, Panel, PALETTE};
 use anyhow::{Context as _, Result};
 use closed_loop::{simulate, Metrics, Trace};
 use ds_learn::evaluation::evaluate;
@@ -206,15 +206,13 @@ fn run_extras(ds: &StableNode<2>, trace: &Trace<2>) -> (f64, f64) {
 }
 
 /// Writes `main_b.{png,svg}` and `node_filters.md`, or skips without the dataset.
-pub fn make(ctx: &super::Context<'_>) -> Result<Produced> {
-    let out = ctx.out;
-    let (demos, dt, file) = match demonstrations_or_skip("JShape", ctx.source, "(b)") {
+pub fn make(ctx: &mut super::Context<'_>) -> Result<Produced> {
+    let (demos, dt, file) = match demonstrations_or_skip("JShape", ctx.source, "(b)")? {
         Ok(d) => d,
         Err(skipped) => return Ok(skipped),
     };
     let node_settings = NodeSettings::default();
     let value_settings = ValueNetSettings::default();
-    let mut files = Vec::new();
     let (parameters, network) = if ctx.retrain {
         eprintln!("      retraining the Neural ODE and the value network");
         let fit = fit_stable_node(&demos, Vector2::zeros(), &node_settings, &mut |_| {})?;
@@ -226,9 +224,7 @@ pub fn make(ctx: &super::Context<'_>) -> Result<Produced> {
                 serde_json::to_string(network.parameters())?,
             ),
         ] {
-            let path = out.join(name);
-            std::fs::write(&path, text + "\n")?;
-            files.push(path);
+            ctx.write(name, text + "\n")?;
         }
         (fit.parameters, network)
     } else {
@@ -326,7 +322,7 @@ pub fn make(ctx: &super::Context<'_>) -> Result<Produced> {
         })],
         arrangement: Arrangement::Row,
     };
-    files.extend(save(&figure, out, "main_b")?);
+    ctx.save(&figure, "main_b")?;
 
     // The filters on the same NODE from the same starts.
     let last_layer = LastLayerFilter::new(
@@ -429,9 +425,7 @@ pub fn make(ctx: &super::Context<'_>) -> Result<Produced> {
         a["unsafe_nodes"],
         a["false_unsafe_nodes"],
     ));
-    let table_path = out.join("node_filters.md");
-    std::fs::write(&table_path, &table)?;
-    files.push(table_path);
+    ctx.write("node_filters.md", &table)?;
 
     let results = json!({
         "parameters": {
@@ -480,7 +474,6 @@ pub fn make(ctx: &super::Context<'_>) -> Result<Produced> {
         "h_at_starts": starts.iter().map(|x| round9(ball.value(x))).collect::<Vec<_>>(),
     });
     Ok(Produced {
-        files,
         results,
         skipped: None,
     })

@@ -8,7 +8,7 @@ use super::scenario::{
     demonstrations_or_skip, grid_json, round9, run_json, value_raster,
 };
 use super::Produced;
-use crate::plot::{circle, save, Arrangement, Figure, MapPanel, Panel, PALETTE};
+use crate::plot::{circle, Arrangement, Figure, MapPanel, Panel, PALETTE};
 use anyhow::Result;
 use ds_learn::{fit_lpvds, LpvSettings};
 use ds_models::DynamicalSystem;
@@ -31,9 +31,8 @@ pub fn obstacle() -> Result<Ball<2>> {
 }
 
 /// Writes `main_c.{png,svg}`, or skips when the dataset cannot be had.
-pub fn make(ctx: &super::Context<'_>) -> Result<Produced> {
-    let out = ctx.out;
-    let (demos, dt, file) = match demonstrations_or_skip("JShape", ctx.source, "(c)") {
+pub fn make(ctx: &mut super::Context<'_>) -> Result<Produced> {
+    let (demos, dt, file) = match demonstrations_or_skip("JShape", ctx.source, "(c)")? {
         Ok(d) => d,
         Err(skipped) => return Ok(skipped),
     };
@@ -94,7 +93,7 @@ pub fn make(ctx: &super::Context<'_>) -> Result<Produced> {
         })],
         arrangement: Arrangement::Row,
     };
-    let files = save(&figure, out, "main_c")?;
+    ctx.save(&figure, "main_c")?;
     let c = ds.certificate();
     let results = json!({
         "parameters": {
@@ -122,7 +121,6 @@ pub fn make(ctx: &super::Context<'_>) -> Result<Produced> {
         "starts": per_start,
     });
     Ok(Produced {
-        files,
         results,
         skipped: None,
     })

@@ -8,32 +8,83 @@ mod scenario;
 mod spiral_landscape;
 mod table1;
 
-use anyhow::Result;
+use crate::plot::{save, Figure};
+use crate::staged::StagedFiles;
+use anyhow::{bail, Result};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 
-/// What one output wrote: its files, and its numbers and parameters for `results.json`, or why
-/// it was skipped (a dataset that cannot be had).
+/// What one output made: its numbers and parameters for `results.json`, or why it was skipped
+/// (a dataset that is not available).
 pub struct Produced {
-    pub files: Vec<PathBuf>,
     pub results: Value,
     pub skipped: Option<String>,
 }
 
-/// What an output is made with: the folder it writes into and where datasets come from.
+/// What an output is made with: where datasets come from, the retrain flag, and the folder its
+/// files go to. Files are staged: they appear in the folder only when [`Context::commit`] is
+/// called after the output succeeded, so a failed output leaves no file behind.
 pub struct Context<'a> {
-    pub out: &'a Path,
     pub source: &'a datasets::Source,
     /// Retrain learned models instead of loading the committed weights (`--retrain`).
     pub retrain: bool,
+    out: &'a Path,
+    declared: &'static [&'static str],
+    staged: StagedFiles,
 }
 
-/// One reproducible output: an id for `--only`, the paper item it reproduces, and the function
-/// that writes its files.
+impl<'a> Context<'a> {
+    /// A context writing into `out` the files `declared` by the output.
+    pub fn new(
+        out: &'a Path,
+        source: &'a datasets::Source,
+        retrain: bool,
+        declared: &'static [&'static str],
+    ) -> Self {
+        Self {
+            source,
+            retrain,
+            out,
+            declared,
+            staged: StagedFiles::new(),
+        }
+    }
+
+    fn target(&self, name: &str) -> Result<PathBuf> {
+        if !self.declared.contains(&name) {
+            bail!("writes {name}, which its entry in `figures::all` does not declare");
+        }
+        Ok(self.out.join(name))
+    }
+
+    /// Stages the file `name` (one of the output's declared files) with `bytes`.
+    pub fn write(&mut self, name: &str, bytes: impl AsRef<[u8]>) -> Result<()> {
+        let target = self.target(name)?;
+        self.staged.write(&target, bytes)
+    }
+
+    /// Stages `<stem>.png` and `<stem>.svg` of the figure.
+    pub fn save(&mut self, figure: &Figure, stem: &str) -> Result<()> {
+        let png = self.target(&format!("{stem}.png"))?;
+        let svg = self.target(&format!("{stem}.svg"))?;
+        let png = self.staged.path_for(&png)?;
+        let svg = self.staged.path_for(&svg)?;
+        save(figure, &png, &svg)
+    }
+
+    /// Moves the staged files into place; returns their paths.
+    pub fn commit(self) -> Result<Vec<PathBuf>> {
+        self.staged.commit()
+    }
+}
+
+/// One reproducible output: an id for `--only`, the paper item it reproduces, the files it may
+/// write (checked before any output runs) and the function that makes them.
 pub struct Output {
     pub id: &'static str,
     pub title: &'static str,
-    pub make: fn(&Context<'_>) -> Result<Produced>,
+    pub files: &'static [&'static str],
+    pub make: fn(&mut Context<'_>) -> Result<Produced>,
 }
 
 /// Every output of `reproduce-paper`, in order.
@@ -42,31 +93,51 @@ pub fn all() -> Vec<Output> {
         Output {
             id: "spiral-landscape",
             title: "spiral DS, closed-form V landscape with the {V = 0} contour",
+            files: spiral_landscape::FILES,
             make: spiral_landscape::make,
         },
         Output {
             id: "table1",
             title: "Table I and Fig. cbf: three filters on the grazing spiral, with the gain / tail-effect sweep",
+            files: &[
+                "table1.md",
+                "table1.json",
+                "table1_sweep.md",
+                "table1_sweep.json",
+                "three_filters.png",
+                "three_filters.svg",
+            ],
             make: table1::make,
         },
         Output {
             id: "headon",
             title: "Fig. saddle: head-on approach of a star obstacle, three methods",
+            files: &["headon.md", "headon.json", "headon.png", "headon.svg"],
             make: headon::make,
         },
         Output {
             id: "main-a",
             title: "Fig. main (a): spiral DS, nominal and filtered rollouts over V",
+            files: &["main_a.png", "main_a.svg"],
             make: main_a::make,
         },
         Output {
             id: "main-b",
             title: "Fig. main (b) and the Neural ODE tables: stable NODE on LASA JShape, learned V (needs the dataset)",
+            files: &[
+                "main_b.png",
+                "main_b.svg",
+                "node_filters.md",
+                // With --retrain only.
+                "main_b_node.json",
+                "main_b_value.json",
+            ],
             make: main_b::make,
         },
         Output {
             id: "main-c",
             title: "Fig. main (c): LPV-DS learned on LASA JShape, rollout V (needs the dataset)",
+            files: &["main_c.png", "main_c.svg"],
             make: main_c::make,
         },
     ]
@@ -92,7 +163,7 @@ mod tests {
             allow_download: false,
             ..datasets::Source::from_env()
         };
-        crate::reproduce_into(&dir, None, false, false, &source).unwrap();
+        crate::reproduce_into(&dir, &super::all(), None, false, false, &source).unwrap();
         for entry in std::fs::read_dir(&dir).unwrap() {
             let file = entry.unwrap().path();
             let name = file.file_name().unwrap();

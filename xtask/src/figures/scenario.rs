@@ -196,22 +196,27 @@ pub fn compare_rollouts(
     }
 }
 
-/// The demonstrations of a LASA shape for a panel, or the `Produced` that skips the panel with a
-/// message when the dataset cannot be had.
+/// A LASA shape's demonstrations, their sampling interval (s) and the file read.
+pub type Demonstrations = (Vec<ds_learn::Trajectory>, f64, String);
+
+/// The demonstrations of a LASA shape for a panel, or (inner `Err`) the `Produced` that skips the
+/// panel, with the reason, when the dataset is not available (not in the data folder or the cache,
+/// and no download). Any other failure, such as a corrupt file, is an error.
 pub fn demonstrations_or_skip(
     shape: &str,
     source: &datasets::Source,
     panel: &str,
-) -> std::result::Result<(Vec<ds_learn::Trajectory>, f64, String), Produced> {
-    crate::learn::demonstrations(shape, source).map_err(|e| {
-        let reason = format!("LASA {shape} unavailable ({e:#}); panel {panel} not regenerated");
-        eprintln!("      skipped: {reason}");
-        Produced {
-            files: vec![],
+) -> Result<std::result::Result<Demonstrations, Produced>> {
+    match crate::learn::demonstrations(shape, source) {
+        Ok(d) => Ok(Ok(d)),
+        Err(e @ datasets::Error::Unavailable { .. }) => Ok(Err(Produced {
             results: json!({}),
-            skipped: Some(reason),
-        }
-    })
+            skipped: Some(format!(
+                "LASA {shape} is not available, panel {panel} not regenerated: {e}"
+            )),
+        })),
+        Err(e) => Err(anyhow!(e).context(format!("LASA {shape} for panel {panel}"))),
+    }
 }
 
 /// The map of a LASA panel: the demonstrations' bounding box padded by 15%, 61 x 61 nodes.

@@ -5,13 +5,12 @@ use super::scenario::{
     attractor_marker, ball_json, round9, spiral, spiral_json, spiral_settings, value_raster,
 };
 use super::Produced;
-use crate::plot::{circle, save, Arrangement, Figure, MapPanel, Panel};
-use anyhow::{Context, Result};
+use crate::plot::{circle, Arrangement, Figure, MapPanel, Panel};
+use anyhow::Result;
 use geometry::Ball;
 use nalgebra::Vector2;
 use reach_value::{ClosedFormSettings, ClosedFormValue, Grid};
 use serde_json::json;
-use std::path::Path;
 
 /// The figure's grid.
 pub fn grid(n: usize) -> Grid {
@@ -30,14 +29,20 @@ pub fn obstacle() -> Result<Ball<2>> {
     Ok(Ball::new(Vector2::new(0.0, -1.2), 0.4)?)
 }
 
-/// Writes `spiral_landscape.json`, `.png` and `.svg` into `out`.
-pub fn make(ctx: &super::Context<'_>) -> Result<Produced> {
-    let out = ctx.out;
-    write(out, 161)
+/// The files of the output.
+pub const FILES: &[&str] = &[
+    "spiral_landscape.json",
+    "spiral_landscape.png",
+    "spiral_landscape.svg",
+];
+
+/// Writes `spiral_landscape.json`, `.png` and `.svg`.
+pub fn make(ctx: &mut super::Context<'_>) -> Result<Produced> {
+    write(ctx, 161)
 }
 
 /// The figure on an n x n grid.
-pub fn write(out: &Path, n: usize) -> Result<Produced> {
+pub fn write(ctx: &mut super::Context<'_>, n: usize) -> Result<Produced> {
     let ball = obstacle()?;
     let settings = ClosedFormSettings::default();
     let value = ClosedFormValue::new(spiral()?, ball, settings)?;
@@ -58,7 +63,6 @@ pub fn write(out: &Path, n: usize) -> Result<Produced> {
         },
         "grid": {"x_min": g.x_min, "x_max": g.x_max, "y_min": g.y_min, "y_max": g.y_max, "nx": g.nx, "ny": g.ny},
     });
-    let json_path = out.join("spiral_landscape.json");
     let doc = json!({
         "figure": "spiral reachability value landscape with {V = 0} (paper Fig. main (a) background)",
         "parameters": parameters,
@@ -67,8 +71,7 @@ pub fn write(out: &Path, n: usize) -> Result<Produced> {
         "values": raster.values.iter().map(|v| round9(*v)).collect::<Vec<_>>(),
         "zero_contour_segments": zero.iter().map(|s| s.map(round9)).collect::<Vec<_>>(),
     });
-    std::fs::write(&json_path, serde_json::to_string(&doc)? + "\n")
-        .with_context(|| format!("writing {}", json_path.display()))?;
+    ctx.write("spiral_landscape.json", serde_json::to_string(&doc)? + "\n")?;
     let figure = Figure {
         size: (720, 760),
         caption: "Spiral DS: reachability value V(x), {V = 0} in black".into(),
@@ -84,10 +87,8 @@ pub fn write(out: &Path, n: usize) -> Result<Produced> {
         })],
         arrangement: Arrangement::Row,
     };
-    let mut files = vec![json_path];
-    files.extend(save(&figure, out, "spiral_landscape")?);
+    ctx.save(&figure, "spiral_landscape")?;
     Ok(Produced {
-        files,
         results: json!({"parameters": parameters, "unsafe_fraction": round9(unsafe_fraction)}),
         skipped: None,
     })
@@ -104,9 +105,15 @@ mod tests {
         crate::plot::register_fonts().unwrap();
         let dir = std::env::temp_dir().join(format!("dsreach-xtask-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
-        let files = write(&dir, 41).unwrap().files;
+        let source = datasets::Source::from_env();
+        let written = |dir: &std::path::Path| {
+            let mut ctx = crate::figures::Context::new(dir, &source, false, FILES);
+            write(&mut ctx, 41).unwrap();
+            ctx.commit().unwrap()
+        };
+        let files = written(&dir);
         let first: Vec<Vec<u8>> = files.iter().map(|f| std::fs::read(f).unwrap()).collect();
-        write(&dir, 41).unwrap();
+        assert_eq!(written(&dir), files);
         let second: Vec<Vec<u8>> = files.iter().map(|f| std::fs::read(f).unwrap()).collect();
         assert_eq!(first, second);
         assert_eq!(&first[1][..8], b"\x89PNG\r\n\x1a\n");

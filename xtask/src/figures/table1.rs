@@ -1,6 +1,6 @@
 //! Table I and Fig. "cbf": three filters on the spiral DS from one start, over an obstacle the
 //! nominal trajectory grazes (paper, Sec. "Minimum intervention versus local safeguards"); and a
-//! sweep of the CBF-on-h gain and of modulation's tail-effect rule (MATH-NOTES, "Filters").
+//! sweep of the CBF-on-h gain and of modulation's tail-effect rule (docs/math.md, "Modulation").
 
 use super::scenario::{
     attractor_marker, ball_json, grazing, path, path_json, round9, run_json, run_settings, spiral,
@@ -8,10 +8,9 @@ use super::scenario::{
 };
 use super::Produced;
 use crate::plot::{
-    circle, save, Arrangement, Figure, Line, MapPanel, Marker, MarkerKind, Panel, SeriesPanel,
-    PALETTE,
+    circle, Arrangement, Figure, Line, MapPanel, Marker, MarkerKind, Panel, SeriesPanel, PALETTE,
 };
-use anyhow::{Context, Result};
+use anyhow::Result;
 use closed_loop::{simulate, Metrics, Trace};
 use plotters::style::{RGBColor, BLACK};
 use reach_value::{ClosedFormSettings, ClosedFormValue, Grid};
@@ -132,8 +131,7 @@ pub fn runs() -> Result<Runs> {
 }
 
 /// Writes `table1.{md,json}`, `table1_sweep.{md,json}` and `three_filters.{png,svg}`.
-pub fn make(ctx: &super::Context<'_>) -> Result<Produced> {
-    let out = ctx.out;
+pub fn make(ctx: &mut super::Context<'_>) -> Result<Produced> {
     let ds = spiral()?;
     let (x0, ball) = grazing(&ds)?;
     let settings = run_settings(DURATION);
@@ -185,11 +183,9 @@ pub fn make(ctx: &super::Context<'_>) -> Result<Produced> {
          RK4, step 0.01 s, 12 s. Intervention: ||u|| > 1e-6. Units: m, s.\n",
         clearance
     ));
-    let files_md = out.join("table1.md");
-    let files_json = out.join("table1.json");
-    std::fs::write(&files_md, md).with_context(|| format!("writing {}", files_md.display()))?;
-    std::fs::write(
-        &files_json,
+    ctx.write("table1.md", md)?;
+    ctx.write(
+        "table1.json",
         serde_json::to_string_pretty(&Value::Object(table))? + "\n",
     )?;
 
@@ -218,16 +214,14 @@ pub fn make(ctx: &super::Context<'_>) -> Result<Produced> {
         &sweep_names,
         &metric_rows(&sweep_ms),
     );
-    md.push_str("\nSame case as Table I. CBF-on-h intervenes earlier and longer as alpha_h shrinks; without the tail-effect rule modulation corrects at every step (MATH-NOTES, \"Filters\").\n");
-    let sweep_md = out.join("table1_sweep.md");
-    let sweep_json = out.join("table1_sweep.json");
-    std::fs::write(&sweep_md, md)?;
+    md.push_str("\nSame case as Table I. CBF-on-h intervenes earlier and longer as alpha_h shrinks; without the tail-effect rule modulation corrects at every step (docs/math.md, \"Modulation\").\n");
+    ctx.write("table1_sweep.md", md)?;
     let sweep_value: Map<String, Value> = sweep_runs
         .iter()
         .map(|(n, m)| (n.clone(), all_metrics(m)))
         .collect();
-    std::fs::write(
-        &sweep_json,
+    ctx.write(
+        "table1_sweep.json",
         serde_json::to_string_pretty(&Value::Object(sweep_value.clone()))? + "\n",
     )?;
 
@@ -294,8 +288,7 @@ pub fn make(ctx: &super::Context<'_>) -> Result<Produced> {
         ],
         arrangement: Arrangement::Column(vec![72, 28]),
     };
-    let mut files = vec![files_md, files_json, sweep_md, sweep_json];
-    files.extend(save(&figure, out, "three_filters")?);
+    ctx.save(&figure, "three_filters")?;
 
     let results = json!({
         "parameters": {
@@ -317,7 +310,6 @@ pub fn make(ctx: &super::Context<'_>) -> Result<Produced> {
         "paths": runs.iter().map(|(k, _, t, _)| (k.to_string(), path_json(t, 20))).collect::<Map<String, Value>>(),
     });
     Ok(Produced {
-        files,
         results,
         skipped: None,
     })
