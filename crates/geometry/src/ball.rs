@@ -1,6 +1,9 @@
 //! Balls (circles, spheres) of any dimension: the paper's h(x) = ||x - x_obs|| - r.
 
-use crate::{check_finite, check_positive, Error, SafetyFunction, SafetyValue, Smoothness};
+use crate::finite::{
+    check_point, check_positive, evaluate_with, norm, smoothness_with, unit, value_with,
+};
+use crate::{Error, SafetyFunction, SafetyValue, Smoothness};
 use nalgebra::SVector;
 
 /// A ball of radius `radius` around `centre`, with the exact signed distance
@@ -12,9 +15,10 @@ pub struct Ball<const N: usize> {
 }
 
 impl<const N: usize> Ball<N> {
-    /// A ball; `radius` must be positive and finite, `centre` finite.
+    /// A ball; `radius` must be positive, `centre` finite, both within
+    /// [`MAX_COORDINATE`](crate::MAX_COORDINATE).
     pub fn new(centre: SVector<f64, N>, radius: f64) -> Result<Self, Error> {
-        check_finite("ball centre", &centre)?;
+        check_point("ball centre", &centre)?;
         check_positive("ball radius", radius)?;
         Ok(Self { centre, radius })
     }
@@ -38,28 +42,30 @@ impl<const N: usize> Ball<N> {
 impl<const N: usize> SafetyFunction<N> for Ball<N> {
     #[inline]
     fn evaluate(&self, x: &SVector<f64, N>) -> SafetyValue<N> {
-        let d = x - self.centre;
-        let r = d.norm();
-        let gradient = if r > 0.0 { d / r } else { SVector::zeros() };
-        SafetyValue {
-            value: r - self.radius,
-            gradient,
-        }
+        evaluate_with(x, |x| {
+            let (r, gradient) = unit(&(x - self.centre));
+            SafetyValue {
+                value: r - self.radius,
+                gradient,
+            }
+        })
     }
 
     #[inline]
     fn value(&self, x: &SVector<f64, N>) -> f64 {
-        (x - self.centre).norm() - self.radius
+        value_with(x, |x| norm(&(x - self.centre)) - self.radius)
     }
 
     /// ||x - c|| is smooth away from c, with unit gradient and Hessian (I - n n^T) / ||x - c||,
     /// inside the ball as outside.
     #[inline]
     fn smoothness_on_ball(&self, centre: &SVector<f64, N>, radius: f64) -> Option<Smoothness> {
-        let gap = (centre - self.centre).norm() - radius;
-        (gap > 0.0 && gap.is_finite()).then(|| Smoothness {
-            gradient: 1.0,
-            curvature: 1.0 / gap,
+        smoothness_with(centre, radius, || {
+            let gap = norm(&(centre - self.centre)) - radius;
+            (gap > 0.0).then(|| Smoothness {
+                gradient: 1.0,
+                curvature: 1.0 / gap,
+            })
         })
     }
 }

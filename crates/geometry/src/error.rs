@@ -18,6 +18,29 @@ pub enum Error {
         /// The value given.
         value: f64,
     },
+    /// A coordinate, length or margin beyond the range in which the crate is exact
+    /// ([`MAX_COORDINATE`](crate::MAX_COORDINATE)).
+    #[error("{what} is {value:e}, beyond the limit {limit:e}")]
+    TooLarge {
+        /// The offending input.
+        what: &'static str,
+        /// The value given.
+        value: f64,
+        /// The largest magnitude accepted.
+        limit: f64,
+    },
+    /// A size below what the computation can resolve (a shape spanning less than
+    /// `f64::MIN_POSITIVE`, an edge or a triangle negligible against the shape's extent, a softmin
+    /// sharpness whose error bound would overflow).
+    #[error("{what} is {value:e}, below the limit {limit:e}")]
+    TooSmall {
+        /// The offending input.
+        what: &'static str,
+        /// The value given (or derived from the input).
+        value: f64,
+        /// The smallest value accepted.
+        limit: f64,
+    },
     /// A star shape's radius r(phi) reaches zero or below for some angle.
     #[error("star-shaped radius must stay positive, its minimum is {min_radius}")]
     RadiusNotPositive {
@@ -33,6 +56,18 @@ pub enum Error {
         items: &'static str,
         /// The minimum accepted.
         needed: usize,
+        /// The number given.
+        found: usize,
+    },
+    /// More vertices than a shape accepts (see the limit's constant).
+    #[error("{what} takes at most {limit} {items}, found {found}")]
+    TooMany {
+        /// The shape.
+        what: &'static str,
+        /// What is counted.
+        items: &'static str,
+        /// The maximum accepted.
+        limit: usize,
         /// The number given.
         found: usize,
     },

@@ -11,7 +11,45 @@
 //! - Sign convention: h(x) >= 0 is collision-free, h(x) < 0 is inside an obstacle.
 //! - Units: the same length unit as the state (SI metres in the rest of dsreach).
 //! - Pure maths: no I/O, no clock, no threads. Evaluation never allocates and never panics.
-//! - Constructors validate their input and return a typed [`Error`].
+//! - Constructors validate their input and return a typed [`Error`]; they never panic, and parry
+//!   only ever sees input it handles (a non-degenerate point set in a unit-sized frame).
+//!
+//! # Non-finite values (docs/math.md, "Non-finite values")
+//! One rule, shared by every shape and combinator (and by [`ModulationGeometry`]):
+//! - at a state with a NaN or infinite entry, h, grad h, Gamma, the normal and the reference
+//!   direction are NaN; unions, smooth unions and inflations propagate a member's NaN;
+//! - at a finite state the answer is the correct finite signed distance (to rounding), or NaN
+//!   where it cannot be computed (an overflow): never a wrong finite value, never an infinity,
+//!   never 0 for NaN;
+//! - [`SafetyFunction::lower_bound_on_ball`] is NaN for a non-finite centre or a radius that is
+//!   negative or not finite, and otherwise never above the minimum of h over the ball;
+//!   [`SafetyFunction::smoothness_on_ball`] is `None` there.
+//!
+//! Callers treat a non-finite h as "cannot be certified", never as safe.
+//!
+//! # Limits
+//! - Coordinates, lengths and margins of shapes are at most [`MAX_COORDINATE`] (1e300) in
+//!   magnitude ([`Error::TooLarge`]). In that range the crate is exact to rounding at every finite
+//!   state, huge or tiny: h is within a small multiple of `f64::EPSILON` times the magnitude of
+//!   the coordinates involved (the state's and the shape's) of the true signed distance, so a
+//!   state closer to a surface than that may read with either sign. Norms are computed with
+//!   scaling, and parry works on each shape in a frame where the shape has unit size (an exact
+//!   power-of-two scaling, and a move to its centre when it lies far from the origin), queried
+//!   only within 2^40 shape sizes; farther away h is computed from the shape's support function,
+//!   with a relative error below 1e-21 (docs/math.md, "Non-finite values").
+//! - At a finite state h is NaN only where the distance, or a difference between the state's and
+//!   the shape's coordinates, exceeds `f64::MAX` (states within about 1e300 of `±f64::MAX`), and
+//!   where grad h overflows: a star's radial margin within |a| k / `f64::MAX` of its centre.
+//! - Parry-backed shapes must span at least `f64::MIN_POSITIVE`; edges shorter than 1e-140 of the
+//!   shape's extent, triangles with a smaller doubled area relative to the extent squared,
+//!   polyhedra thinner than parry's hull resolves, and point clusters whose parry hull leaves
+//!   some of them out are rejected ([`Error::TooSmall`], [`Error::Degenerate`]).
+//! - Counts are bounded ([`Error::TooMany`], checked before anything is allocated): an
+//!   [`Outline`] (and [`StarShape::outline`]) has at most [`MAX_OUTLINE_VERTICES`] vertices (its
+//!   validation compares edge pairs), a [`ConvexPolygon`] or [`ConvexPolyhedron`] at most
+//!   [`MAX_HULL_POINTS`] points, an [`OrientedMesh`] at most [`MAX_MESH_TRIANGLES`] triangles.
+//! - A [`SmoothUnion`]'s sharpness is at least 1 / [`MAX_COORDINATE`], so that its error bound
+//!   stays finite.
 //!
 //! Shapes: [`Ball`] (any dimension), [`StarShape`] (2-D, radius r(phi), e.g. the flower
 //! r = r0 + a cos(k phi)), and parry-backed [`ConvexPolygon`], [`ConvexPolyhedron`],
@@ -33,6 +71,8 @@
 
 mod ball;
 mod error;
+mod finite;
+mod frame;
 mod modulation;
 mod parry_shapes;
 mod star;
@@ -40,8 +80,12 @@ mod union;
 
 pub use ball::Ball;
 pub use error::Error;
+pub use finite::MAX_COORDINATE;
 pub use modulation::ModulationGeometry;
-pub use parry_shapes::{Capsule, ConvexPolygon, ConvexPolyhedron, Cuboid, OrientedMesh, Outline};
+pub use parry_shapes::{
+    Capsule, ConvexPolygon, ConvexPolyhedron, Cuboid, OrientedMesh, Outline, MAX_HULL_POINTS,
+    MAX_MESH_TRIANGLES, MAX_OUTLINE_VERTICES,
+};
 pub use star::{Flower, StarShape};
 pub use union::{Inflated, SmoothUnion, Union};
 
@@ -73,9 +117,10 @@ pub struct Smoothness {
 /// Reachability and the Value Function").
 ///
 /// Implementations must be allocation-free and panic-free in [`SafetyFunction::evaluate`].
-/// Non-finite values (docs/math.md, "Non-finite values"): at a non-finite state h is NaN, and
-/// where h cannot be computed it is NaN, never a wrong finite number; callers treat a non-finite
-/// h or grad h as "cannot be certified", never as safe.
+/// Non-finite values (docs/math.md, "Non-finite values"): at a non-finite state h and grad h are
+/// NaN; at a finite state they are finite, or NaN where h cannot be computed, never a wrong finite
+/// number or an infinity; callers treat a non-finite h or grad h as "cannot be certified", never
+/// as safe. Every implementation in this crate follows the rule (see the crate docs).
 pub trait SafetyFunction<const N: usize>: Send + Sync {
     /// h(x) and grad h(x) together.
     fn evaluate(&self, x: &SVector<f64, N>) -> SafetyValue<N>;
@@ -88,18 +133,20 @@ pub trait SafetyFunction<const N: usize>: Send + Sync {
     /// A lower bound of h over the closed ball of `radius` around `centre`.
     ///
     /// This is what Assumption 3 (attractor outside the failure set) and the h_eta cap of the
-    /// value function (MATH-NOTES, "Horizon") need: h_eta = min of h over the eta-ball. The default
-    /// `h(centre) - radius` is exact for a signed distance, which is 1-Lipschitz; shapes whose h is
-    /// not 1-Lipschitz override it.
+    /// value function (docs/math.md, "The h_eta cap") need: h_eta = min of h over the eta-ball.
+    /// The default `h(centre) - radius` is exact for a signed distance, which is 1-Lipschitz;
+    /// shapes whose h is not 1-Lipschitz override it. NaN for a non-finite centre, a radius that is
+    /// negative or not finite, or a non-finite bound; never above the minimum of h over the ball.
     fn lower_bound_on_ball(&self, centre: &SVector<f64, N>, radius: f64) -> f64 {
-        self.value(centre) - radius
+        finite::bound_with(centre, radius, || self.value(centre) - radius)
     }
 
     /// Bounds of grad h and of its Lipschitz constant over the closed ball of `radius` around
     /// `centre`, or `None` where h may not be differentiable there (a kink, a ridge of the
     /// distance to a non-convex shape) or no bound is known (the default). `None` is always
     /// sound: the minimum search then falls back to [`SafetyFunction::lower_bound_on_ball`] and
-    /// finer intervals (docs/math.md, "Minimum search").
+    /// finer intervals (docs/math.md, "Minimum search"). `None` for a non-finite centre or a
+    /// radius that is negative or not finite.
     fn smoothness_on_ball(&self, centre: &SVector<f64, N>, radius: f64) -> Option<Smoothness> {
         let _ = (centre, radius);
         None
@@ -159,27 +206,4 @@ pub(crate) fn convex_exterior(clearance: f64) -> Option<Smoothness> {
         gradient: 1.0,
         curvature: 1.0 / clearance,
     })
-}
-
-/// Checks that every entry of a vector is finite.
-pub(crate) fn check_finite<const N: usize>(
-    what: &'static str,
-    v: &SVector<f64, N>,
-) -> Result<(), Error> {
-    if v.iter().all(|c| c.is_finite()) {
-        Ok(())
-    } else {
-        Err(Error::NotFinite { what })
-    }
-}
-
-/// Checks that a scalar is finite and strictly positive.
-pub(crate) fn check_positive(what: &'static str, value: f64) -> Result<(), Error> {
-    if !value.is_finite() {
-        Err(Error::NotFinite { what })
-    } else if value <= 0.0 {
-        Err(Error::NotPositive { what, value })
-    } else {
-        Ok(())
-    }
 }

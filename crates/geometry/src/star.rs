@@ -1,8 +1,10 @@
 //! 2-D star-shaped obstacles with a boundary radius r(phi) around a centre.
 
-use crate::{
-    check_finite, check_positive, Error, Outline, SafetyFunction, SafetyValue, Smoothness,
+use crate::finite::{
+    bound_with, check_coordinate, check_point, check_positive, evaluate_with, norm,
+    smoothness_with, unit, value_with,
 };
+use crate::{Error, Outline, SafetyFunction, SafetyValue, Smoothness, MAX_OUTLINE_VERTICES};
 use nalgebra::{SVector, Vector2};
 
 /// The "flower" radius profile r(phi) = mean + amplitude cos(lobes (phi - orientation)), the
@@ -73,15 +75,12 @@ pub struct StarShape {
 }
 
 impl StarShape {
-    /// A flower-shaped star obstacle; its radius must stay positive for every angle.
+    /// A flower-shaped star obstacle; its radius must stay positive for every angle, and its
+    /// centre, mean radius and amplitude lie within [`MAX_COORDINATE`](crate::MAX_COORDINATE).
     pub fn flower(centre: Vector2<f64>, profile: Flower) -> Result<Self, Error> {
-        check_finite("star centre", &centre)?;
+        check_point("star centre", &centre)?;
         check_positive("star mean radius", profile.mean_radius)?;
-        if !profile.amplitude.is_finite() {
-            return Err(Error::NotFinite {
-                what: "star amplitude",
-            });
-        }
+        check_coordinate("star amplitude", profile.amplitude)?;
         if !profile.orientation.is_finite() {
             return Err(Error::NotFinite {
                 what: "star orientation",
@@ -117,12 +116,21 @@ impl StarShape {
         let e_rho = Vector2::new(c, s);
         let e_phi = Vector2::new(-s, c);
         let n = self.profile.radius(phi) * e_rho - self.profile.radius_derivative(phi) * e_phi;
-        n / n.norm()
+        unit(&n).1
     }
 
     /// A counter-clockwise polygon through `vertices` boundary points at equal angles, with the
-    /// exact signed distance of [`Outline`].
+    /// exact signed distance of [`Outline`]; `vertices` is at most [`MAX_OUTLINE_VERTICES`]
+    /// ([`Error::TooMany`], checked before anything is allocated).
     pub fn outline(&self, vertices: usize) -> Result<Outline, Error> {
+        if vertices > MAX_OUTLINE_VERTICES {
+            return Err(Error::TooMany {
+                what: "star outline",
+                items: "vertices",
+                limit: MAX_OUTLINE_VERTICES,
+                found: vertices,
+            });
+        }
         let points: Vec<Vector2<f64>> = (0..vertices)
             .map(|i| self.boundary_point(std::f64::consts::TAU * i as f64 / vertices as f64))
             .collect();
@@ -133,51 +141,60 @@ impl StarShape {
     #[inline]
     pub(crate) fn polar(&self, x: &Vector2<f64>) -> (f64, f64) {
         let d = x - self.centre;
-        (d.norm(), d.y.atan2(d.x))
+        (norm(&d), d.y.atan2(d.x))
     }
 }
 
 impl SafetyFunction<2> for StarShape {
     #[inline]
     fn evaluate(&self, x: &SVector<f64, 2>) -> SafetyValue<2> {
-        let (rho, phi) = self.polar(x);
-        let value = rho - self.profile.radius(phi);
-        if rho == 0.0 {
-            return SafetyValue {
+        evaluate_with(x, |x| {
+            let (rho, phi) = self.polar(x);
+            let value = rho - self.profile.radius(phi);
+            if rho == 0.0 {
+                return SafetyValue {
+                    value,
+                    gradient: Vector2::zeros(),
+                };
+            }
+            let (s, c) = phi.sin_cos();
+            let e_rho = Vector2::new(c, s);
+            let e_phi = Vector2::new(-s, c);
+            SafetyValue {
                 value,
-                gradient: Vector2::zeros(),
-            };
-        }
-        let (s, c) = phi.sin_cos();
-        let e_rho = Vector2::new(c, s);
-        let e_phi = Vector2::new(-s, c);
-        SafetyValue {
-            value,
-            gradient: e_rho - (self.profile.radius_derivative(phi) / rho) * e_phi,
-        }
+                gradient: e_rho - (self.profile.radius_derivative(phi) / rho) * e_phi,
+            }
+        })
     }
 
+    /// Equal to `evaluate(x).value`: so where grad h overflows (|r'(phi)| / rho above f64::MAX,
+    /// within |a| k / f64::MAX of the centre) h is NaN here too.
     fn value(&self, x: &SVector<f64, 2>) -> f64 {
-        let (rho, phi) = self.polar(x);
-        rho - self.profile.radius(phi)
+        value_with(x, |x| {
+            let (rho, phi) = self.polar(x);
+            // Only where |a| k / rho may overflow is the gradient needed to decide.
+            if rho > 0.0 && self.profile.max_slope() > rho * 1e300 {
+                return self.evaluate(x).value;
+            }
+            rho - self.profile.radius(phi)
+        })
     }
 
     /// On a ball that does not contain the star's centre, rho >= rho_c - radius and the polar
     /// angle stays within asin(radius / rho_c) of phi_c, where r(phi) <= r(phi_c) + |a| k dphi; on
     /// one that does, rho >= 0 and r(phi) <= r_max. NaN propagates.
     fn lower_bound_on_ball(&self, centre: &SVector<f64, 2>, radius: f64) -> f64 {
-        let (rho_c, phi_c) = self.polar(centre);
-        let max_radius = self.profile.max_radius();
-        if rho_c.is_nan() || radius.is_nan() {
-            return f64::NAN;
-        }
-        if rho_c <= radius {
-            return -max_radius;
-        }
-        let spread = (radius / rho_c).asin();
-        let reach =
-            (self.profile.radius(phi_c) + self.profile.max_slope() * spread).min(max_radius);
-        rho_c - radius - reach
+        bound_with(centre, radius, || {
+            let (rho_c, phi_c) = self.polar(centre);
+            let max_radius = self.profile.max_radius();
+            if rho_c <= radius {
+                return -max_radius;
+            }
+            let spread = (radius / rho_c).asin();
+            let reach =
+                (self.profile.radius(phi_c) + self.profile.max_slope() * spread).min(max_radius);
+            rho_c - radius - reach
+        })
     }
 
     /// Away from the centre (rho >= rho_min > 0 on the ball) h = rho - r(phi) is smooth:
@@ -185,15 +202,17 @@ impl SafetyFunction<2> for StarShape {
     /// ||grad phi|| = 1 / rho, ||Hess phi|| = 1 / rho^2,
     /// ||Hess h|| <= 1 / rho_min + (|a| k^2 + |a| k) / rho_min^2.
     fn smoothness_on_ball(&self, centre: &SVector<f64, 2>, radius: f64) -> Option<Smoothness> {
-        let rho_min = (centre - self.centre).norm() - radius;
-        if !(rho_min > 0.0 && rho_min.is_finite()) {
-            return None;
-        }
-        let slope = self.profile.max_slope();
-        let bend = self.profile.max_bend();
-        Some(Smoothness {
-            gradient: (1.0 + (slope / rho_min).powi(2)).sqrt(),
-            curvature: 1.0 / rho_min + (bend + slope) / (rho_min * rho_min),
+        smoothness_with(centre, radius, || {
+            let rho_min = norm(&(centre - self.centre)) - radius;
+            if rho_min <= 0.0 {
+                return None;
+            }
+            let slope = self.profile.max_slope();
+            let bend = self.profile.max_bend();
+            Some(Smoothness {
+                gradient: (1.0 + (slope / rho_min).powi(2)).sqrt(),
+                curvature: 1.0 / rho_min + (bend + slope) / (rho_min * rho_min),
+            })
         })
     }
 }

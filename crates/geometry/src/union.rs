@@ -1,6 +1,9 @@
 //! Several obstacles as one safety function, and a safety margin around one.
 
-use crate::{check_positive, Error, SafetyFunction, SafetyValue, Smoothness};
+use crate::finite::{
+    bound_with, check_coordinate, evaluate_with, min_or_nan, nan_value, smoothness_with, value_with,
+};
+use crate::{Error, SafetyFunction, SafetyValue, Smoothness, MAX_COORDINATE};
 use nalgebra::SVector;
 
 /// The union of obstacles with the hard minimum h(x) = min_k h_k(x): exact, Lipschitz, not
@@ -26,49 +29,67 @@ impl<S> Union<S> {
 }
 
 impl<const N: usize, S: SafetyFunction<N>> SafetyFunction<N> for Union<S> {
+    /// The member with the lowest value (the lowest index on ties); NaN if any member is NaN,
+    /// since the minimum is then unknown.
     fn evaluate(&self, x: &SVector<f64, N>) -> SafetyValue<N> {
-        let mut best = self.members[0].evaluate(x);
-        for m in &self.members[1..] {
-            let s = m.evaluate(x);
-            if s.value < best.value {
-                best = s;
+        evaluate_with(x, |x| {
+            let mut best = self.members[0].evaluate(x);
+            for m in &self.members[1..] {
+                let s = m.evaluate(x);
+                if s.value.is_nan() {
+                    return nan_value();
+                }
+                if s.value < best.value {
+                    best = s;
+                }
             }
-        }
-        best
+            best
+        })
     }
 
     fn value(&self, x: &SVector<f64, N>) -> f64 {
-        self.members
-            .iter()
-            .map(|m| m.value(x))
-            .fold(f64::INFINITY, f64::min)
+        value_with(x, |x| {
+            self.members
+                .iter()
+                .map(|m| m.value(x))
+                .fold(f64::INFINITY, min_or_nan)
+        })
     }
 
     fn lower_bound_on_ball(&self, centre: &SVector<f64, N>, radius: f64) -> f64 {
-        self.members
-            .iter()
-            .map(|m| m.lower_bound_on_ball(centre, radius))
-            .fold(f64::INFINITY, f64::min)
+        bound_with(centre, radius, || {
+            self.members
+                .iter()
+                .map(|m| m.lower_bound_on_ball(centre, radius))
+                .fold(f64::INFINITY, min_or_nan)
+        })
     }
 
     /// Smooth where one member is the minimum over the whole ball: its upper bound there
     /// (h_k(c) + G_k r) lies below every other member's lower bound. Elsewhere (where two members
-    /// may cross) the hard minimum has a kink: `None`.
+    /// may cross) the hard minimum has a kink: `None`; also `None` where a member is NaN.
     fn smoothness_on_ball(&self, centre: &SVector<f64, N>, radius: f64) -> Option<Smoothness> {
-        let (k, lowest) = self
-            .members
-            .iter()
-            .map(|m| m.value(centre))
-            .enumerate()
-            .min_by(|a, b| a.1.total_cmp(&b.1))?;
-        let smooth = self.members[k].smoothness_on_ball(centre, radius)?;
-        let upper = lowest + smooth.gradient * radius;
-        let separated = self
-            .members
-            .iter()
-            .enumerate()
-            .all(|(i, m)| i == k || m.lower_bound_on_ball(centre, radius) > upper);
-        separated.then_some(smooth)
+        smoothness_with(centre, radius, || {
+            let mut k = 0;
+            let mut lowest = f64::INFINITY;
+            for (i, m) in self.members.iter().enumerate() {
+                let v = m.value(centre);
+                if v.is_nan() {
+                    return None;
+                }
+                if v < lowest {
+                    (k, lowest) = (i, v);
+                }
+            }
+            let smooth = self.members[k].smoothness_on_ball(centre, radius)?;
+            let upper = lowest + smooth.gradient * radius;
+            let separated = self
+                .members
+                .iter()
+                .enumerate()
+                .all(|(i, m)| i == k || m.lower_bound_on_ball(centre, radius) > upper);
+            separated.then_some(smooth)
+        })
     }
 }
 
@@ -85,12 +106,31 @@ pub struct SmoothUnion<S> {
 }
 
 impl<S> SmoothUnion<S> {
-    /// A smooth union with `sharpness` beta > 0 (1 / length unit).
+    /// A smooth union with `sharpness` beta (1 / length unit), finite and at least
+    /// 1 / [`MAX_COORDINATE`] so that the error bound ln(n) / beta stays finite
+    /// ([`Error::TooSmall`]).
     pub fn new(members: Vec<S>, sharpness: f64) -> Result<Self, Error> {
         if members.is_empty() {
             return Err(Error::EmptyUnion);
         }
-        check_positive("softmin sharpness", sharpness)?;
+        if sharpness.is_nan() || sharpness == f64::INFINITY {
+            return Err(Error::NotFinite {
+                what: "softmin sharpness",
+            });
+        }
+        if sharpness <= 0.0 {
+            return Err(Error::NotPositive {
+                what: "softmin sharpness",
+                value: sharpness,
+            });
+        }
+        if sharpness < 1.0 / MAX_COORDINATE {
+            return Err(Error::TooSmall {
+                what: "softmin sharpness",
+                value: sharpness,
+                limit: 1.0 / MAX_COORDINATE,
+            });
+        }
         Ok(Self { members, sharpness })
     }
 
@@ -101,49 +141,60 @@ impl<S> SmoothUnion<S> {
 }
 
 impl<const N: usize, S: SafetyFunction<N>> SafetyFunction<N> for SmoothUnion<S> {
+    /// Both passes evaluate the members the same way, so that the shift is exactly the smallest
+    /// exponent and the sum of weights is at least 1; NaN if any member is NaN.
     fn evaluate(&self, x: &SVector<f64, N>) -> SafetyValue<N> {
-        let beta = self.sharpness;
-        let min = self
-            .members
-            .iter()
-            .map(|m| m.value(x))
-            .fold(f64::INFINITY, f64::min);
-        // Log-sum-exp shifted by the minimum: every exponent is <= 0.
-        let mut sum = 0.0;
-        let mut gradient = SVector::<f64, N>::zeros();
-        for m in &self.members {
-            let s = m.evaluate(x);
-            let w = (-beta * (s.value - min)).exp();
-            sum += w;
-            gradient += w * s.gradient;
-        }
-        SafetyValue {
-            value: min - sum.ln() / beta,
-            gradient: gradient / sum,
-        }
+        evaluate_with(x, |x| {
+            let beta = self.sharpness;
+            let min = self
+                .members
+                .iter()
+                .map(|m| m.evaluate(x).value)
+                .fold(f64::INFINITY, min_or_nan);
+            if !min.is_finite() {
+                return nan_value();
+            }
+            // Log-sum-exp shifted by the minimum: every exponent is <= 0.
+            let mut sum = 0.0;
+            let mut gradient = SVector::<f64, N>::zeros();
+            for m in &self.members {
+                let s = m.evaluate(x);
+                let w = (-beta * (s.value - min)).exp();
+                sum += w;
+                gradient += w * s.gradient;
+            }
+            SafetyValue {
+                value: min - sum.ln() / beta,
+                gradient: gradient / sum,
+            }
+        })
     }
 
     fn lower_bound_on_ball(&self, centre: &SVector<f64, N>, radius: f64) -> f64 {
-        self.members
-            .iter()
-            .map(|m| m.lower_bound_on_ball(centre, radius))
-            .fold(f64::INFINITY, f64::min)
-            - self.error_bound()
+        bound_with(centre, radius, || {
+            self.members
+                .iter()
+                .map(|m| m.lower_bound_on_ball(centre, radius))
+                .fold(f64::INFINITY, min_or_nan)
+                - self.error_bound()
+        })
     }
 
     /// The softmin of smooth members is smooth: its gradient is a convex combination of theirs,
     /// and its Hessian sum_k w_k H_k - beta Cov_w(grad h_k) is at most max_k L_k + beta G^2.
     fn smoothness_on_ball(&self, centre: &SVector<f64, N>, radius: f64) -> Option<Smoothness> {
-        let mut gradient: f64 = 0.0;
-        let mut curvature: f64 = 0.0;
-        for m in &self.members {
-            let s = m.smoothness_on_ball(centre, radius)?;
-            gradient = gradient.max(s.gradient);
-            curvature = curvature.max(s.curvature);
-        }
-        Some(Smoothness {
-            gradient,
-            curvature: curvature + self.sharpness * gradient * gradient,
+        smoothness_with(centre, radius, || {
+            let mut gradient: f64 = 0.0;
+            let mut curvature: f64 = 0.0;
+            for m in &self.members {
+                let s = m.smoothness_on_ball(centre, radius)?;
+                gradient = gradient.max(s.gradient);
+                curvature = curvature.max(s.curvature);
+            }
+            Some(Smoothness {
+                gradient,
+                curvature: curvature + self.sharpness * gradient * gradient,
+            })
         })
     }
 }
@@ -157,13 +208,10 @@ pub struct Inflated<S> {
 }
 
 impl<S> Inflated<S> {
-    /// `inner` grown by `margin` >= 0 (length unit of the state).
+    /// `inner` grown by `margin` >= 0 (length unit of the state), at most
+    /// [`MAX_COORDINATE`].
     pub fn new(inner: S, margin: f64) -> Result<Self, Error> {
-        if !margin.is_finite() {
-            return Err(Error::NotFinite {
-                what: "safety margin",
-            });
-        }
+        check_coordinate("safety margin", margin)?;
         if margin < 0.0 {
             return Err(Error::NotPositive {
                 what: "safety margin",
@@ -186,19 +234,25 @@ impl<S> Inflated<S> {
 
 impl<const N: usize, S: SafetyFunction<N>> SafetyFunction<N> for Inflated<S> {
     fn evaluate(&self, x: &SVector<f64, N>) -> SafetyValue<N> {
-        let s = self.inner.evaluate(x);
-        SafetyValue {
-            value: s.value - self.margin,
-            gradient: s.gradient,
-        }
+        evaluate_with(x, |x| {
+            let s = self.inner.evaluate(x);
+            SafetyValue {
+                value: s.value - self.margin,
+                gradient: s.gradient,
+            }
+        })
     }
     fn value(&self, x: &SVector<f64, N>) -> f64 {
-        self.inner.value(x) - self.margin
+        value_with(x, |x| self.inner.value(x) - self.margin)
     }
     fn lower_bound_on_ball(&self, centre: &SVector<f64, N>, radius: f64) -> f64 {
-        self.inner.lower_bound_on_ball(centre, radius) - self.margin
+        bound_with(centre, radius, || {
+            self.inner.lower_bound_on_ball(centre, radius) - self.margin
+        })
     }
     fn smoothness_on_ball(&self, centre: &SVector<f64, N>, radius: f64) -> Option<Smoothness> {
-        self.inner.smoothness_on_ball(centre, radius)
+        smoothness_with(centre, radius, || {
+            self.inner.smoothness_on_ball(centre, radius)
+        })
     }
 }

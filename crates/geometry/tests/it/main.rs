@@ -1,8 +1,10 @@
 //! Integration tests of the geometry crate: exact distances against independent computations,
 //! gradients against finite differences, the modulation geometry against the reference library,
-//! and rejection of bad input.
+//! the ball bounds of the minimum search, and bad input (`bad_input`: every defect found, and
+//! property tests with huge, tiny, NaN and infinite states and constructor inputs).
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+mod bad_input;
 mod modulation;
 mod shapes;
 mod smoothness;
