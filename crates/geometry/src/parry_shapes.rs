@@ -12,8 +12,8 @@
 //! distances in any dimension; the tests check them against parry.
 
 use crate::finite::{
-    check_point, check_positive, evaluate_with, norm, power_of_two_scale, smoothness_with, unit,
-    value_with,
+    all_finite, check_point, check_positive, evaluate_with, nan_value, norm, power_of_two_scale,
+    smoothness_with, unit, value_with,
 };
 use crate::frame::{from_projection, Frame, Local, MIN_FEATURE_SQUARED};
 use crate::{convex_exterior, Error, SafetyFunction, SafetyValue, Smoothness};
@@ -394,7 +394,12 @@ impl<const N: usize> SafetyFunction<N> for Cuboid<N> {
     /// The box signed distance: q = |local| - half extents; outside ||max(q, 0)||, inside max_i q_i.
     fn evaluate(&self, x: &SVector<f64, N>) -> SafetyValue<N> {
         evaluate_with(x, |x| {
-            let local = self.rotation.transpose() * (x - self.centre);
+            let offset = x - self.centre;
+            if !all_finite(&offset) {
+                // The distance exceeds f64::MAX (and max(NaN, 0) below would drop a NaN).
+                return nan_value();
+            }
+            let local = self.rotation.transpose() * offset;
             let q = local.abs() - self.half_extents;
             let outside = q.map(|v| v.max(0.0));
             let out_norm = norm(&outside);

@@ -188,6 +188,10 @@ impl<const N: usize, S: SafetyFunction<N>> SafetyFunction<N> for SmoothUnion<S> 
             let mut curvature: f64 = 0.0;
             for m in &self.members {
                 let s = m.smoothness_on_ball(centre, radius)?;
+                // f64::max drops NaN: a member without a finite bound gives none.
+                if !(s.gradient.is_finite() && s.curvature.is_finite()) {
+                    return None;
+                }
                 gradient = gradient.max(s.gradient);
                 curvature = curvature.max(s.curvature);
             }

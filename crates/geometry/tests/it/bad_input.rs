@@ -292,6 +292,27 @@ fn flower_star() -> StarShape {
     .unwrap()
 }
 
+/// A member written elsewhere that breaks the contract: NaN value at every state, NaN
+/// smoothness bounds, and -inf ball bounds.
+struct Broken;
+impl SafetyFunction<2> for Broken {
+    fn evaluate(&self, _: &Vector2<f64>) -> SafetyValue<2> {
+        SafetyValue {
+            value: NAN,
+            gradient: Vector2::zeros(),
+        }
+    }
+    fn lower_bound_on_ball(&self, _: &Vector2<f64>, _: f64) -> f64 {
+        -INF
+    }
+    fn smoothness_on_ball(&self, _: &Vector2<f64>, _: f64) -> Option<geometry::Smoothness> {
+        Some(geometry::Smoothness {
+            gradient: NAN,
+            curvature: NAN,
+        })
+    }
+}
+
 fn cases() -> Vec<(&'static str, Check)> {
     let nan2 = Vector2::new(NAN, 0.5);
     let nan3 = Vector3::new(NAN, 0.5, 0.0);
@@ -366,6 +387,41 @@ fn cases() -> Vec<(&'static str, Check)> {
                         .evaluate(&x)
                         .value,
                 )
+            }),
+        ),
+        (
+            "combinators keep a broken member's NaN (f64::min and f64::max drop it)",
+            Box::new(|| {
+                let ball = || Box::new(Ball::new(Vector2::zeros(), 1.0).unwrap());
+                let members = || -> Vec<Box<dyn SafetyFunction<2>>> { vec![ball(), Box::new(Broken)] };
+                let x = Vector2::new(3.0, 0.0);
+                let union = Union::new(members()).unwrap();
+                nan_value(union.value(&x))?;
+                nan_value(union.evaluate(&x).value)?;
+                nan_value(union.lower_bound_on_ball(&x, 0.1))?;
+                let smooth = SmoothUnion::new(members(), 10.0).unwrap();
+                nan_value(smooth.evaluate(&x).value)?;
+                nan_value(smooth.lower_bound_on_ball(&x, 0.1))?;
+                let inflated = Inflated::new(Broken, 0.1).unwrap();
+                nan_value(inflated.value(&x))?;
+                nan_value(inflated.lower_bound_on_ball(&x, 0.1))?;
+                let bounds = [
+                    union.smoothness_on_ball(&x, 0.1),
+                    smooth.smoothness_on_ball(&x, 0.1),
+                    inflated.smoothness_on_ball(&x, 0.1),
+                ];
+                if let Some(s) = bounds.iter().flatten().next() {
+                    return Err(format!("smoothness {s:?} from a NaN bound"));
+                }
+                Ok(())
+            }),
+        ),
+        (
+            "a cuboid at a state whose offset overflows is NaN",
+            Box::new(|| {
+                let rotation = Matrix2::new(0.0, -1.0, 1.0, 0.0);
+                let c = Cuboid::new(Vector2::new(-MAX_COORDINATE, 0.0), Vector2::repeat(1.0), rotation);
+                nan_value(c.unwrap().value(&Vector2::new(f64::MAX, 0.0)))
             }),
         ),
         (
