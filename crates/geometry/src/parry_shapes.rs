@@ -23,8 +23,10 @@ use parry3d_f64::query::PointQuery as _;
 use std::collections::HashMap;
 
 /// The most vertices an [`Outline`] (and so [`crate::StarShape::outline`]) takes: its validation
-/// compares pairs of edges whose bounding boxes overlap, O(n^2) in the worst case.
-pub const MAX_OUTLINE_VERTICES: usize = 1 << 16;
+/// compares pairs of edges whose x-ranges overlap, O(n^2) in the worst case (a comb of long
+/// edges at this limit: under a second, measured). A flower outline at the limit is within
+/// r (2 pi / 16384)^2 / 8, about 2e-8 r, of the star.
+pub const MAX_OUTLINE_VERTICES: usize = 1 << 14;
 /// The most points a [`ConvexPolygon`] or [`ConvexPolyhedron`] takes (parry's 3-D hull is
 /// quadratic in the worst case, and is checked against every point).
 pub const MAX_HULL_POINTS: usize = 1 << 16;
