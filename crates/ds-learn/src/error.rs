@@ -1,4 +1,4 @@
-//! The error type of the ds-learn crate.
+//! The error type of the ds-learn crate, and the range checks that the settings share.
 
 /// Why learning failed.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -54,4 +54,171 @@ pub enum Error {
         /// The dimension given.
         found: usize,
     },
+    /// A real-valued setting is outside its documented range.
+    #[error("setting {what} = {value} is out of range: it must be {expected}")]
+    OutOfRange {
+        /// The setting.
+        what: &'static str,
+        /// The value given.
+        value: f64,
+        /// The documented range, in words.
+        expected: &'static str,
+    },
+    /// A count setting is outside its documented range.
+    #[error("setting {what} = {value} is out of range: it must be {}", count_range(.min, .max))]
+    CountOutOfRange {
+        /// The setting.
+        what: &'static str,
+        /// The value given.
+        value: usize,
+        /// The smallest allowed.
+        min: usize,
+        /// The largest allowed (a documented maximum).
+        max: usize,
+    },
+    /// Two inputs that must have matching sizes do not.
+    #[error("{what}: expected {expected}, found {found}")]
+    SizeMismatch {
+        /// Which input.
+        what: &'static str,
+        /// The size required.
+        expected: usize,
+        /// The size given.
+        found: usize,
+    },
+    /// A demonstration's positions and velocities differ in length.
+    #[error("demonstration {demonstration} has {positions} positions but {velocities} velocities")]
+    LengthMismatch {
+        /// Index of the demonstration.
+        demonstration: usize,
+        /// Its number of positions.
+        positions: usize,
+        /// Its number of velocities.
+        velocities: usize,
+    },
+    /// A demonstration has fewer samples than the computation needs.
+    #[error("demonstration {demonstration} has {samples} samples, at least {needed} are needed")]
+    DemonstrationTooShort {
+        /// Index of the demonstration.
+        demonstration: usize,
+        /// Its number of samples.
+        samples: usize,
+        /// The minimum.
+        needed: usize,
+    },
+    /// A demonstration sample is NaN or infinite.
+    #[error(
+        "demonstration {demonstration}, sample {sample}: the {quantity} {value:?} is not finite"
+    )]
+    NonFiniteSample {
+        /// Index of the demonstration.
+        demonstration: usize,
+        /// Index of the sample in it.
+        sample: usize,
+        /// "position" or "velocity".
+        quantity: &'static str,
+        /// The sample's value.
+        value: [f64; 2],
+    },
+    /// An element of a data set (not a demonstration) is NaN or infinite.
+    #[error("{what} {index} is not finite")]
+    NonFiniteData {
+        /// Which data.
+        what: &'static str,
+        /// Index of the element.
+        index: usize,
+    },
+    /// A demonstration is inconsistent with convergence to the attractor (the criterion is on
+    /// [`crate::LpvSettings::convergence_tolerance`]).
+    #[error("demonstration {demonstration} ends {end_distance} from the attractor, more than {tolerance} times its largest distance to it ({largest_distance}): it does not converge there (wrong attractor, or a demonstration that moves away from it?)")]
+    NotConvergent {
+        /// Index of the demonstration.
+        demonstration: usize,
+        /// Distance of its last position to the attractor (m).
+        end_distance: f64,
+        /// Its largest distance to the attractor (m).
+        largest_distance: f64,
+        /// The tolerance applied (fraction of `largest_distance`).
+        tolerance: f64,
+    },
+    /// The model's velocity is NaN or infinite where it is evaluated.
+    #[error("the model's velocity is not finite at {state:?} ({during} of demonstration {demonstration})")]
+    ModelNotFinite {
+        /// Index of the demonstration.
+        demonstration: usize,
+        /// The state.
+        state: [f64; 2],
+        /// Where: "a demonstration sample" or "the reproduction".
+        during: &'static str,
+    },
+    /// A reproduction ([`crate::evaluation::reproduce`]) left the finite numbers: the model's
+    /// velocity overflowed or was NaN along it.
+    #[error("the reproduction is not finite after step {step} (state {state:?})")]
+    ReproductionNotFinite {
+        /// The RK4 step.
+        step: usize,
+        /// The state reached.
+        state: [f64; 2],
+    },
+    /// A computation's finite input overflows f64 on the way (a sum, a product, the data of a
+    /// convex step): the values are too large.
+    #[error("{step}: the data are too large for f64 (a sum or product overflows)")]
+    Overflow {
+        /// Which computation.
+        step: &'static str,
+    },
+}
+
+/// "1 to 8", or "at least 1" where there is no maximum.
+fn count_range(min: &usize, max: &usize) -> String {
+    if *max == usize::MAX {
+        format!("at least {min}")
+    } else {
+        format!("{min} to {max}")
+    }
+}
+
+/// `value` must be finite and > 0.
+pub(crate) fn check_positive(what: &'static str, value: f64) -> Result<(), Error> {
+    if value.is_finite() && value > 0.0 {
+        Ok(())
+    } else {
+        Err(Error::OutOfRange {
+            what,
+            value,
+            expected: "finite and > 0",
+        })
+    }
+}
+
+/// `value` must be finite and >= 0.
+pub(crate) fn check_non_negative(what: &'static str, value: f64) -> Result<(), Error> {
+    if value.is_finite() && value >= 0.0 {
+        Ok(())
+    } else {
+        Err(Error::OutOfRange {
+            what,
+            value,
+            expected: "finite and >= 0",
+        })
+    }
+}
+
+/// `value` must lie in `min..=max`.
+pub(crate) fn check_count(
+    what: &'static str,
+    value: usize,
+    min: usize,
+    max: usize,
+) -> Result<(), Error> {
+    if (min..=max).contains(&value) {
+        Ok(())
+    } else {
+        Err(Error::CountOutOfRange {
+            what,
+            value,
+            min,
+            max,
+        })
+    }
 }

@@ -1,23 +1,46 @@
 //! Gaussian mixture models: k-means++ initialisation, EM with full covariances, and selection of
 //! the number of components by BIC. Deterministic for a seed.
 
+use crate::error::{check_count, check_non_negative};
 use crate::rng::SplitMix64;
 use crate::Error;
 use nalgebra::{Cholesky, SMatrix, SVector};
 
+/// The most components a mixture may have ([`GmmSettings::max_components`], the K of
+/// [`fit_gmm`]): a velocity evaluation of the LPV-DS costs O(K), and LASA shapes need at most 15.
+pub const MAX_COMPONENTS: usize = 100;
+
+/// The most EM iterations ([`GmmSettings::max_iterations`]), so that a zero tolerance still ends.
+pub const MAX_EM_ITERATIONS: usize = 100_000;
+
 /// Settings of [`fit_gmm`] and [`select_gmm`].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct GmmSettings {
-    /// Largest K tried by [`select_gmm`] (K = 1 ..= max_components).
+    /// Largest K tried by [`select_gmm`] (K = 1 ..= max_components), 1 to [`MAX_COMPONENTS`].
     pub max_components: usize,
     /// Seed of the k-means++ initialisation.
     pub seed: u64,
-    /// EM iterations at most.
+    /// EM iterations at most, 1 to [`MAX_EM_ITERATIONS`].
     pub max_iterations: usize,
-    /// EM stops when the mean log-likelihood per sample changes by less than this.
+    /// EM stops when the mean log-likelihood per sample changes by less than this (finite,
+    /// >= 0).
     pub tolerance: f64,
-    /// Added to every covariance's diagonal (squared data unit), keeping them definite.
+    /// Added to every covariance's diagonal (squared data unit, finite, >= 0), keeping them
+    /// definite.
     pub regularisation: f64,
+}
+
+/// Checks the settings against their documented ranges.
+pub(crate) fn validate(settings: &GmmSettings) -> Result<(), Error> {
+    check_count("max_components", settings.max_components, 1, MAX_COMPONENTS)?;
+    check_count(
+        "max_iterations",
+        settings.max_iterations,
+        1,
+        MAX_EM_ITERATIONS,
+    )?;
+    check_non_negative("tolerance", settings.tolerance)?;
+    check_non_negative("regularisation", settings.regularisation)
 }
 
 impl Default for GmmSettings {
@@ -154,9 +177,13 @@ fn kmeans_pp<const D: usize>(
 }
 
 fn check<const D: usize>(data: &[SVector<f64, D>], k: usize) -> Result<(), Error> {
-    if data.iter().any(|x| x.iter().any(|v| !v.is_finite())) {
-        return Err(Error::NotFinite { what: "GMM data" });
+    if let Some(index) = data.iter().position(|x| x.iter().any(|v| !v.is_finite())) {
+        return Err(Error::NonFiniteData {
+            what: "GMM data point",
+            index,
+        });
     }
+    // k <= MAX_COMPONENTS (checked by the caller), so this does not overflow.
     let needed = k * (D + 1) + 1;
     if data.len() < needed {
         return Err(Error::TooFewSamples {
@@ -168,18 +195,17 @@ fn check<const D: usize>(data: &[SVector<f64, D>], k: usize) -> Result<(), Error
     Ok(())
 }
 
-/// Fits a K-component GMM by EM from a k-means++ start.
+/// Fits a K-component GMM by EM from a k-means++ start (K from 1 to [`MAX_COMPONENTS`]).
+///
+/// Data whose spread overflows f64 (or collapses it where `regularisation` is 0) make the
+/// likelihood non-finite: that is [`Error::NotFinite`], never a mixture with NaN in it.
 pub fn fit_gmm<const D: usize>(
     data: &[SVector<f64, D>],
     k: usize,
     settings: &GmmSettings,
 ) -> Result<Gmm<D>, Error> {
-    if k == 0 {
-        return Err(Error::InvalidSetting {
-            what: "number of components",
-            reason: "must be at least 1",
-        });
-    }
+    validate(settings)?;
+    check_count("number of components", k, 1, MAX_COMPONENTS)?;
     check(data, k)?;
     let n = data.len();
     let mut rng = SplitMix64::new(settings.seed.wrapping_add(k as u64));
@@ -206,6 +232,11 @@ pub fn fit_gmm<const D: usize>(
             what: "GMM covariance (lost definiteness)",
         })?;
         let ll = expectation(data, &g, &p, &mut resp);
+        if !ll.is_finite() {
+            return Err(Error::NotFinite {
+                what: "GMM log-likelihood (the data's spread overflows f64, or a covariance collapsed)",
+            });
+        }
         g.log_likelihood = ll;
         if (ll - previous).abs() <= settings.tolerance * n as f64 {
             break;
@@ -215,7 +246,7 @@ pub fn fit_gmm<const D: usize>(
         for j in 0..k {
             let nj: f64 = (0..n).map(|i| resp[i * k + j]).sum();
             if nj < 1e-9 * n as f64 {
-                // An empty component restarts at the worst-explained point.
+                // An (almost) empty component keeps its previous parameters.
                 continue;
             }
             let mu = (0..n)
@@ -237,6 +268,17 @@ pub fn fit_gmm<const D: usize>(
     }
     let parameters = (k * (D + D * (D + 1) / 2) + k - 1) as f64;
     g.bic = -2.0 * g.log_likelihood + parameters * (n as f64).ln();
+    let finite = g.weights.iter().all(|w| w.is_finite())
+        && g.means.iter().all(|m| m.iter().all(|v| v.is_finite()))
+        && g.covariances
+            .iter()
+            .all(|c| c.iter().all(|v| v.is_finite()))
+        && g.bic.is_finite();
+    if !finite {
+        return Err(Error::NotFinite {
+            what: "GMM parameters (the data's spread overflows f64)",
+        });
+    }
     Ok(g)
 }
 
@@ -246,9 +288,10 @@ pub fn select_gmm<const D: usize>(
     data: &[SVector<f64, D>],
     settings: &GmmSettings,
 ) -> Result<(Gmm<D>, Vec<(usize, f64)>), Error> {
+    validate(settings)?;
     let mut best: Option<Gmm<D>> = None;
     let mut scores = Vec::new();
-    for k in 1..=settings.max_components.max(1) {
+    for k in 1..=settings.max_components {
         let g = match fit_gmm(data, k, settings) {
             Ok(g) => g,
             Err(Error::TooFewSamples { .. }) if best.is_some() => break,

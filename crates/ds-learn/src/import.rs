@@ -38,6 +38,11 @@ pub fn import_lpvds_json(text: &str) -> Result<LpvDsParameters<2>, Error> {
     if m != 2 {
         return Err(Error::UnsupportedDimension { found: m });
     }
+    if k == 0 {
+        return Err(Error::Json(
+            "K = 0: a model needs at least one component".into(),
+        ));
+    }
     let priors = numbers(field(&doc, &["Prior", "Priors"])?).ok_or_else(|| bad("Prior"))?;
     let mu_value = field(&doc, &["Mu"])?;
     let mu = numbers(mu_value).ok_or_else(|| bad("Mu"))?;
@@ -45,6 +50,7 @@ pub fn import_lpvds_json(text: &str) -> Result<LpvDsParameters<2>, Error> {
     let a = numbers(field(&doc, &["A"])?).ok_or_else(|| bad("A"))?;
     let attractor =
         numbers(field(&doc, &["attractor", "x_att"])?).ok_or_else(|| bad("attractor"))?;
+    // K is checked against the priors first, so the products below are of real lengths.
     if priors.len() != k
         || mu.len() != k * m
         || sigma.len() != k * m * m

@@ -9,6 +9,14 @@
 //! [`import_lpvds_json`] reads the output of the public Python `lpvds` package; [`evaluation`]
 //! holds the reproduction metrics (velocity error, arc-length RMSE, DTW, convergence).
 //!
+//! Bad input is a typed [`Error`] naming the culprit with its number, never a panic, a hang or a
+//! NaN result: demonstrations are checked once for all consumers (equal lengths, finite samples,
+//! naming the demonstration and sample), [`fit_lpvds`] refuses demonstrations that do not converge
+//! to the attractor ([`LpvSettings::convergence_tolerance`]), and every setting has a documented,
+//! checked range, with maxima where a value would otherwise bound time or memory
+//! ([`MAX_COMPONENTS`], [`MAX_EM_ITERATIONS`], [`MAX_CANDIDATES`], [`MAX_TRAINING_ITERATIONS`], and
+//! the limits in [`evaluation`]).
+//!
 //! Invariants: no I/O (JSON comes in as text), no clock (callers time the fit), progress through a
 //! callback; SI units. Independent candidate fits run on scoped threads, picked in a fixed order.
 //!
@@ -53,9 +61,10 @@ pub mod tape;
 mod value_net;
 
 pub use error::Error;
-pub use gmm::{fit_gmm, select_gmm, Gmm, GmmSettings};
+pub use gmm::{fit_gmm, select_gmm, Gmm, GmmSettings, MAX_COMPONENTS, MAX_EM_ITERATIONS};
 pub use import::import_lpvds_json;
-pub use lpv::{fit_lpvds, ClusterFeatures, LpvFit, LpvSettings, Stage, Trajectory};
+pub use lpv::{fit_lpvds, ClusterFeatures, LpvFit, LpvSettings, Stage, Trajectory, MAX_CANDIDATES};
+pub use nn::MAX_TRAINING_ITERATIONS;
 pub use node::{fit_stable_node, NodeFit, NodeProgress, NodeSettings};
 pub use rng::SplitMix64;
 pub use stability::{common_lyapunov, lyapunov_from_data, matrices_from_data};

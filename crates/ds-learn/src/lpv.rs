@@ -4,6 +4,7 @@
 //! problem is bilinear in (P, A_k); it is solved in this order, once: P first from the
 //! demonstrations, then the A_k given P.
 
+use crate::error::{check_count, check_positive};
 use crate::gmm::{select_gmm, Gmm, GmmSettings};
 use crate::stability::{lyapunov_from_data, matrices_from_data};
 use crate::Error;
@@ -19,6 +20,36 @@ pub struct Trajectory {
     pub velocities: Vec<Vector2<f64>>,
 }
 
+/// The check every consumer of demonstrations shares: positions and velocities of equal length
+/// ([`Error::LengthMismatch`]) and every sample finite, also those a stride skips
+/// ([`Error::NonFiniteSample`], naming the demonstration and the sample).
+pub(crate) fn check_demonstrations(demonstrations: &[Trajectory]) -> Result<(), Error> {
+    for (k, d) in demonstrations.iter().enumerate() {
+        if d.positions.len() != d.velocities.len() {
+            return Err(Error::LengthMismatch {
+                demonstration: k,
+                positions: d.positions.len(),
+                velocities: d.velocities.len(),
+            });
+        }
+        for (quantity, values) in [("position", &d.positions), ("velocity", &d.velocities)] {
+            if let Some(i) = values.iter().position(|p| !p.iter().all(|c| c.is_finite())) {
+                return Err(Error::NonFiniteSample {
+                    demonstration: k,
+                    sample: i,
+                    quantity,
+                    value: [values[i].x, values[i].y],
+                });
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The most candidate clusterings [`ClusterFeatures::BestDirectionWeight`] may list (each is a
+/// full fit on its own thread).
+pub const MAX_CANDIDATES: usize = 8;
+
 /// What the GMM clusters.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum ClusterFeatures {
@@ -29,11 +60,13 @@ pub enum ClusterFeatures {
     /// near each other in different directions get different components. The posteriors of the
     /// learned DS use the position marginal.
     PositionAndDirection {
-        /// Relative weight of the direction.
+        /// Relative weight of the direction (finite, > 0; for none use
+        /// [`ClusterFeatures::Position`]).
         weight: f64,
     },
-    /// [`ClusterFeatures::PositionAndDirection`] with each of these weights; the model with the
-    /// lowest mean velocity error on the data (the A-step's own objective) is kept.
+    /// [`ClusterFeatures::PositionAndDirection`] with each of these weights (1 to
+    /// [`MAX_CANDIDATES`] of them); the model with the lowest mean velocity error on the data (the
+    /// A-step's own objective) is kept.
     BestDirectionWeight(&'static [f64]),
 }
 
@@ -42,18 +75,24 @@ pub enum ClusterFeatures {
 pub struct LpvSettings {
     /// GMM fitting and model selection (K by BIC).
     pub gmm: GmmSettings,
-    /// What is clustered.
+    /// What is clustered (default: the better of the direction weights 0.5 and 1.5).
     pub features: ClusterFeatures,
-    /// P >= lyapunov_margin I in the P-step (with trace P = 1).
+    /// P >= lyapunov_margin I in the P-step (with trace P = 1): in (0, 0.5).
     pub lyapunov_margin: f64,
-    /// A_k^T P + P A_k <= -stability_margin I in the A-step (1/s with trace P = 1); it lower-bounds
-    /// the certified rate alpha_L.
+    /// A_k^T P + P A_k <= -stability_margin I in the A-step (1/s with trace P = 1; finite, > 0);
+    /// it lower-bounds the certified rate alpha_L.
     pub stability_margin: f64,
-    /// Keep every `stride`-th sample for the regression (1 = all).
+    /// Keep every `stride`-th sample for the regression (1 = all; at least 1).
     pub stride: usize,
     /// Keep every `cluster_stride`-th of those for the GMM and the P-step (both need far fewer
-    /// points than the regression, and they are most of the learning time).
+    /// points than the regression, and they are most of the learning time; at least 1).
     pub cluster_stride: usize,
+    /// The convergence check on the demonstrations (dimensionless, in [0, 1)): each must end
+    /// within `convergence_tolerance` times its largest distance to the attractor, or the fit is
+    /// refused with [`Error::NotConvergent`]. A learned DS converges to the attractor from every
+    /// start, so a demonstration that ends far from it (one that moves away from it, or an
+    /// attractor given in the wrong place or unit) cannot be reproduced by any certified model.
+    pub convergence_tolerance: f64,
 }
 
 impl Default for LpvSettings {
@@ -68,6 +107,7 @@ impl Default for LpvSettings {
             stability_margin: 0.03,
             stride: 1,
             cluster_stride: 4,
+            convergence_tolerance: 0.05,
         }
     }
 }
@@ -100,38 +140,47 @@ pub enum Stage {
     },
 }
 
-/// Learns an LPV-DS converging to `attractor`. The zero-velocity final sample of each
-/// demonstration is dropped for clustering and regression alike (MATH-NOTES).
+/// Learns an LPV-DS converging to `attractor`.
+///
+/// The demonstrations are checked first: equal lengths and finite samples (naming the
+/// demonstration and sample), and consistency with convergence to the attractor (each ends within
+/// [`LpvSettings::convergence_tolerance`] times its largest distance to it, else
+/// [`Error::NotConvergent`]). Then the final sample of each demonstration (LASA's zero-velocity
+/// end point) is dropped for clustering and regression alike, and so is every other sample with
+/// zero velocity, whose direction is undefined (docs/math.md, "LPV-DS learning").
 pub fn fit_lpvds(
     demonstrations: &[Trajectory],
     attractor: Vector2<f64>,
     settings: &LpvSettings,
     progress: &mut dyn FnMut(Stage),
 ) -> Result<LpvFit, Error> {
-    if settings.stride == 0 || settings.cluster_stride == 0 {
-        return Err(Error::InvalidSetting {
-            what: "stride",
-            reason: "strides must be at least 1",
-        });
+    let candidates = validate(settings)?;
+    if !attractor.iter().all(|c| c.is_finite()) {
+        return Err(Error::NotFinite { what: "attractor" });
     }
-    if !(settings.stability_margin > 0.0
-        && settings.lyapunov_margin > 0.0
-        && settings.lyapunov_margin < 0.5)
-    {
-        return Err(Error::InvalidSetting {
-            what: "margins",
-            reason: "stability_margin > 0 and 0 < lyapunov_margin < 0.5",
-        });
+    check_demonstrations(demonstrations)?;
+    for (k, d) in demonstrations.iter().enumerate() {
+        let Some(last) = d.positions.last() else {
+            continue;
+        };
+        let largest = d
+            .positions
+            .iter()
+            .map(|p| (p - attractor).norm())
+            .fold(0.0, f64::max);
+        let end = (last - attractor).norm();
+        if end > settings.convergence_tolerance * largest {
+            return Err(Error::NotConvergent {
+                demonstration: k,
+                end_distance: end,
+                largest_distance: largest,
+                tolerance: settings.convergence_tolerance,
+            });
+        }
     }
     let mut x = Vec::new();
     let mut v = Vec::new();
     for d in demonstrations {
-        if d.positions.len() != d.velocities.len() {
-            return Err(Error::InvalidSetting {
-                what: "trajectory",
-                reason: "positions and velocities differ in length",
-            });
-        }
         let n = d.positions.len().saturating_sub(1); // drop the final zero-velocity sample
         for i in (0..n).step_by(settings.stride) {
             if d.velocities[i].norm() > 0.0 {
@@ -139,13 +188,6 @@ pub fn fit_lpvds(
                 v.push(d.velocities[i]);
             }
         }
-    }
-    if x.iter().chain(&v).any(|p| !p.iter().all(|c| c.is_finite()))
-        || !attractor.iter().all(|c| c.is_finite())
-    {
-        return Err(Error::NotFinite {
-            what: "demonstration samples",
-        });
     }
     if x.len() < 20 {
         return Err(Error::TooFewSamples {
@@ -161,20 +203,6 @@ pub fn fit_lpvds(
     let subset_errors: Vec<Vector2<f64>> = xs.iter().map(|p| p - attractor).collect();
     let p = lyapunov_from_data(&subset_errors, &vs, settings.lyapunov_margin)?;
     progress(Stage::Lyapunov);
-    // Each candidate is a direction weight (None: positions only).
-    let candidates: Vec<Option<f64>> = match settings.features {
-        ClusterFeatures::Position => vec![None],
-        ClusterFeatures::PositionAndDirection { weight } => vec![Some(weight)],
-        ClusterFeatures::BestDirectionWeight(weights) => {
-            weights.iter().copied().map(Some).collect()
-        }
-    };
-    if candidates.is_empty() {
-        return Err(Error::InvalidSetting {
-            what: "features",
-            reason: "no direction weight to try",
-        });
-    }
     // The candidate clusterings are independent: fit them on scoped threads (one per candidate)
     // and pick in candidate order, so the result does not depend on scheduling.
     let fits: Vec<Result<CandidateFit, Error>> = std::thread::scope(|scope| {
@@ -229,6 +257,47 @@ pub fn fit_lpvds(
         decay_rate: ds_models::DynamicalSystem::certificate(&fit.ds).decay_rate(),
     });
     Ok(fit)
+}
+
+/// Checks the settings against their documented ranges; returns the candidate direction weights
+/// (None: positions only).
+fn validate(settings: &LpvSettings) -> Result<Vec<Option<f64>>, Error> {
+    for (what, stride) in [
+        ("stride", settings.stride),
+        ("cluster_stride", settings.cluster_stride),
+    ] {
+        check_count(what, stride, 1, usize::MAX)?;
+    }
+    check_positive("stability_margin", settings.stability_margin)?;
+    let m = settings.lyapunov_margin;
+    if !(m > 0.0 && m < 0.5) {
+        return Err(Error::OutOfRange {
+            what: "lyapunov_margin",
+            value: m,
+            expected: "in (0, 0.5)",
+        });
+    }
+    let t = settings.convergence_tolerance;
+    if !(0.0..1.0).contains(&t) {
+        return Err(Error::OutOfRange {
+            what: "convergence_tolerance",
+            value: t,
+            expected: "in [0, 1)",
+        });
+    }
+    crate::gmm::validate(&settings.gmm)?;
+    let candidates: Vec<Option<f64>> = match settings.features {
+        ClusterFeatures::Position => vec![None],
+        ClusterFeatures::PositionAndDirection { weight } => vec![Some(weight)],
+        ClusterFeatures::BestDirectionWeight(weights) => {
+            check_count("direction weights", weights.len(), 1, MAX_CANDIDATES)?;
+            weights.iter().copied().map(Some).collect()
+        }
+    };
+    for w in candidates.iter().flatten() {
+        check_positive("direction weight", *w)?;
+    }
+    Ok(candidates)
 }
 
 /// A candidate's model, its BIC scores and K.

@@ -8,6 +8,10 @@ use crate::Error;
 use ds_models::neural::{Activation, Dense, IcnnParameters, MlpParameters};
 use nalgebra::DMatrix;
 
+/// The most Adam steps a training may take (`NodeSettings::iterations`,
+/// `ValueNetSettings::iterations`): about an hour of NODE training on JShape.
+pub const MAX_TRAINING_ITERATIONS: usize = 1_000_000;
+
 /// Glorot-uniform weights (rows x cols) and a zero bias column.
 fn glorot(rows: usize, cols: usize, rng: &mut SplitMix64) -> DMatrix<f64> {
     let limit = (6.0 / (rows + cols) as f64).sqrt();
@@ -197,8 +201,10 @@ impl Adam {
 /// Full-batch Adam on `params` for `iterations` steps with the cosine schedule: each step builds
 /// the loss on a fresh tape (`loss` returns the tape, the loss and the parameters' variables in
 /// the order of `params`), updates, then applies `project` (e.g. the ICNN's U_k >= 0).
-/// `progress(step, loss)` is called every 100 steps and after the last. Returns the loss of the
-/// final parameters; a non-finite loss stops with [`Error::NotFinite`] naming `what`.
+/// `progress(steps, loss)` reports the loss after `steps` steps: before the first step, every 100
+/// steps and after the last. Returns the loss of the final parameters; a non-finite loss stops
+/// with [`Error::NotFinite`] naming `what`. The callers check `iterations` against
+/// [`MAX_TRAINING_ITERATIONS`].
 pub(crate) fn train(
     params: &mut [DMatrix<f64>],
     iterations: usize,
@@ -215,18 +221,20 @@ pub(crate) fn train(
         if !value.is_finite() {
             return Err(Error::NotFinite { what });
         }
+        // The loss after `it` steps (the initial loss first).
+        if it % 100 == 0 {
+            progress(it, value);
+        }
         let grads = tape.gradients(l);
         let g: Vec<DMatrix<f64>> = vars.iter().map(|v| grads[v.index()].clone()).collect();
         adam.update(params, &g, cosine_schedule(it, iterations));
         project(params);
-        if (it + 1) % 100 == 0 {
-            progress(it + 1, value);
-        }
     }
     let (tape, l, _) = loss(params);
     let value = tape.value(l)[(0, 0)];
-    if !iterations.is_multiple_of(100) {
-        progress(iterations, value);
+    if !value.is_finite() {
+        return Err(Error::NotFinite { what });
     }
+    progress(iterations, value);
     Ok(value)
 }

@@ -1,6 +1,9 @@
 //! Training the stable Neural ODE (paper, Sec. "Neural ODE"; Manek and Kolter 2019) by velocity
 //! matching on demonstrations.
 
+use crate::error::{check_count, check_positive};
+use crate::lpv::check_demonstrations;
+use crate::nn::MAX_TRAINING_ITERATIONS;
 use crate::nn::{export_icnn, export_mlp, icnn, init_icnn, init_mlp, mlp, project_icnn, train};
 use crate::rng::SplitMix64;
 use crate::tape::{Map, Tape, Var};
@@ -12,19 +15,21 @@ use nalgebra::{DMatrix, Vector2};
 /// Settings of [`fit_stable_node`].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct NodeSettings {
-    /// Hidden units per layer of both networks (two hidden layers each).
+    /// Hidden units per layer of both networks (two hidden layers each): 1 to
+    /// `ds_models::neural::MAX_WIDTH`.
     pub hidden: usize,
-    /// alpha_L (1/s): the decay rate the projection enforces.
+    /// alpha_L (1/s, finite, > 0): the decay rate the projection enforces.
     pub decay_rate: f64,
-    /// eps of V_L = sigma_d(g - g(0)) + eps ||x~||^2 (per normalised length squared).
+    /// eps of V_L = sigma_d(g - g(0)) + eps ||x~||^2 (per normalised length squared; finite,
+    /// > 0).
     pub epsilon: f64,
-    /// d, the width of the smoothed ReLU.
+    /// d, the width of the smoothed ReLU (finite, > 0).
     pub smoothing: f64,
-    /// Full-batch Adam steps.
+    /// Full-batch Adam steps, at most [`MAX_TRAINING_ITERATIONS`](crate::MAX_TRAINING_ITERATIONS).
     pub iterations: usize,
-    /// Adam's step size at the start; it decays by cosine to 1% at the end.
+    /// Adam's step size at the start (finite, > 0); it decays by cosine to 1% at the end.
     pub learning_rate: f64,
-    /// Keep every `stride`-th sample of each demonstration.
+    /// Keep every `stride`-th sample of each demonstration (at least 1).
     pub stride: usize,
     /// Seed of the initialisation.
     pub seed: u64,
@@ -45,7 +50,8 @@ impl Default for NodeSettings {
     }
 }
 
-/// Progress of [`fit_stable_node`]: the step and the mean squared velocity error (normalised).
+/// Progress of [`fit_stable_node`]: the step and the mean squared velocity error (normalised);
+/// reported before the first step (iteration 0), every 100 steps and after the last.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct NodeProgress {
     /// Adam steps done.
@@ -84,24 +90,9 @@ pub(crate) fn prepare(
 ) -> Result<NodeData, Error> {
     let mut xs = Vec::new();
     let mut vs = Vec::new();
+    // Every sample is checked, also those the stride skips.
+    check_demonstrations(demonstrations)?;
     for d in demonstrations {
-        // Every sample is checked, also those the stride skips.
-        if d.positions.len() != d.velocities.len() {
-            return Err(Error::InvalidSetting {
-                what: "demonstration",
-                reason: "positions and velocities differ in length",
-            });
-        }
-        if !d
-            .positions
-            .iter()
-            .chain(&d.velocities)
-            .all(|p| p.iter().all(|c| c.is_finite()))
-        {
-            return Err(Error::NotFinite {
-                what: "demonstration sample",
-            });
-        }
         let n = d.positions.len();
         for i in (0..n.saturating_sub(1)).step_by(stride.max(1)) {
             let (x, v) = (d.positions[i], d.velocities[i]);
@@ -241,37 +232,28 @@ fn export(
 }
 
 fn validate(settings: &NodeSettings) -> Result<(), Error> {
-    if settings.hidden == 0 || settings.hidden > ds_models::neural::MAX_WIDTH {
-        return Err(Error::InvalidSetting {
-            what: "hidden",
-            reason: "must be 1 to 64 units",
-        });
-    }
+    check_count("hidden", settings.hidden, 1, ds_models::neural::MAX_WIDTH)?;
     for (what, v) in [
         ("decay_rate", settings.decay_rate),
         ("epsilon", settings.epsilon),
         ("smoothing", settings.smoothing),
         ("learning_rate", settings.learning_rate),
     ] {
-        if !(v.is_finite() && v > 0.0) {
-            return Err(Error::InvalidSetting {
-                what,
-                reason: "must be finite and positive",
-            });
-        }
+        check_positive(what, v)?;
     }
-    if settings.stride == 0 {
-        return Err(Error::InvalidSetting {
-            what: "stride",
-            reason: "must be at least 1",
-        });
-    }
-    Ok(())
+    check_count(
+        "iterations",
+        settings.iterations,
+        0,
+        MAX_TRAINING_ITERATIONS,
+    )?;
+    check_count("stride", settings.stride, 1, usize::MAX)
 }
 
 /// Trains a stable Neural ODE converging to `attractor` on the demonstrations (velocity matching,
 /// full-batch Adam with a cosine schedule, U_k >= 0 projected after every step). Deterministic
-/// for a seed. `progress` is called every 100 steps and at the end.
+/// for a seed. `progress` is called before the first step (the initial loss), every 100 steps and
+/// after the last.
 pub fn fit_stable_node(
     demonstrations: &[Trajectory],
     attractor: Vector2<f64>,

@@ -39,6 +39,11 @@ fn solve(
     cones: &[SupportedConeT<f64>],
 ) -> Result<Vec<f64>, Error> {
     let n = q.len();
+    // Clarabel is only given finite data (NaN or infinity there would be a wrong or no answer).
+    let finite = |rows: &[Vec<f64>]| rows.iter().flatten().all(|v| v.is_finite());
+    if !(finite(p) && finite(a) && q.iter().chain(b).all(|v| v.is_finite())) {
+        return Err(Error::Overflow { step });
+    }
     let settings = DefaultSettingsBuilder::default()
         .verbose(false)
         .max_iter(200)
@@ -56,7 +61,15 @@ fn solve(
         })?;
     solver.solve();
     match solver.solution.status {
-        SolverStatus::Solved | SolverStatus::AlmostSolved => Ok(solver.solution.x.clone()),
+        SolverStatus::Solved | SolverStatus::AlmostSolved
+            if solver.solution.x.iter().all(|v| v.is_finite()) =>
+        {
+            Ok(solver.solution.x.clone())
+        }
+        SolverStatus::Solved | SolverStatus::AlmostSolved => Err(Error::Solver {
+            step,
+            status: "a solution with non-finite entries".into(),
+        }),
         s => Err(Error::Solver {
             step,
             status: format!("{s:?}"),
@@ -66,13 +79,40 @@ fn solve(
 
 /// The P-step: a Lyapunov matrix for the demonstrations. min sum_i t_i subject to
 /// t_i >= e_i^T P v_i / (||e_i|| ||v_i||) (the normalised rate of V_L along the data), t_i >= 0,
-/// P >= margin I, trace P = 1 (the intended constraint; MATH-NOTES notes the reference's
-/// `P >> 1e-3` means something else).
+/// P >= margin I, trace P = 1 (the intended constraint; docs/math.md, "LPV-DS learning", notes
+/// that the reference's `P >> 1e-3` means something else). `errors` (x - x*) and `velocities`
+/// pair up (same length, at least one, finite); `margin` lies in (0, 0.5).
 pub fn lyapunov_from_data(
     errors: &[Vector2<f64>],
     velocities: &[Vector2<f64>],
     margin: f64,
 ) -> Result<Matrix2<f64>, Error> {
+    if velocities.len() != errors.len() {
+        return Err(Error::SizeMismatch {
+            what: "P-step velocities (one per error)",
+            expected: errors.len(),
+            found: velocities.len(),
+        });
+    }
+    if errors.is_empty() {
+        return Err(Error::TooFewSamples {
+            what: "the P-step",
+            needed: 1,
+            found: 0,
+        });
+    }
+    if !(margin > 0.0 && margin < 0.5) {
+        return Err(Error::OutOfRange {
+            what: "lyapunov_margin",
+            value: margin,
+            expected: "in (0, 0.5)",
+        });
+    }
+    for (what, data) in [("P-step error", errors), ("P-step velocity", velocities)] {
+        if let Some(index) = data.iter().position(|e| !e.iter().all(|c| c.is_finite())) {
+            return Err(Error::NonFiniteData { what, index });
+        }
+    }
     let m = errors.len();
     // z = (p11, p12, p22, t_1 .. t_m)
     let n = 3 + m;
@@ -164,7 +204,8 @@ fn lmi_rows(pm: &Matrix2<f64>, offset: usize, n: usize, margin: f64) -> (Vec<Vec
 }
 
 /// The A-step: min ||Phi theta - y||^2 (+ a tiny ridge) over theta = (A_1, ..., A_K) row-major,
-/// subject to A_k^T P + P A_k <= -margin I for every k. `gram` = Phi^T Phi and `cross` = Phi^T y.
+/// subject to A_k^T P + P A_k <= -margin I for every k. `gram` = Phi^T Phi (4K x 4K, given as
+/// 4K rows of 4K) and `cross` = Phi^T y (4K, K >= 1); `margin` finite and > 0.
 pub fn matrices_from_data(
     gram: &[Vec<f64>],
     cross: &[f64],
@@ -172,6 +213,33 @@ pub fn matrices_from_data(
     margin: f64,
 ) -> Result<Vec<Matrix2<f64>>, Error> {
     let n = cross.len();
+    if n == 0 || !n.is_multiple_of(4) {
+        return Err(Error::SizeMismatch {
+            what: "A-step cross term Phi^T y (a positive multiple of 4 entries)",
+            expected: 4 * (n / 4).max(1),
+            found: n,
+        });
+    }
+    if gram.len() != n {
+        return Err(Error::SizeMismatch {
+            what: "A-step Gram matrix rows",
+            expected: n,
+            found: gram.len(),
+        });
+    }
+    if let Some(row) = gram.iter().find(|r| r.len() != n) {
+        return Err(Error::SizeMismatch {
+            what: "A-step Gram matrix columns",
+            expected: n,
+            found: row.len(),
+        });
+    }
+    crate::error::check_positive("stability_margin", margin)?;
+    if !lyapunov.iter().all(|v| v.is_finite()) {
+        return Err(Error::NotFinite {
+            what: "the Lyapunov matrix P",
+        });
+    }
     let k = n / 4;
     let trace: f64 = (0..n).map(|i| gram[i][i]).sum();
     let ridge = 1e-9 * trace / n as f64;
@@ -203,6 +271,15 @@ pub fn matrices_from_data(
 /// P >= delta I, trace P = 1. Fails with [`Error::NoCommonLyapunov`] when the best delta is not
 /// positive.
 pub fn common_lyapunov(matrices: &[Matrix2<f64>]) -> Result<Matrix2<f64>, Error> {
+    if let Some(index) = matrices
+        .iter()
+        .position(|a| !a.iter().all(|v| v.is_finite()))
+    {
+        return Err(Error::NonFiniteData {
+            what: "matrix A_k",
+            index,
+        });
+    }
     // z = (p11, p12, p22, delta); minimise -delta.
     let n = 4;
     let p = vec![vec![0.0; n]; n];

@@ -1,6 +1,7 @@
 //! Regressing the value network V_theta on rollout targets (paper, Sec. "Neural ODE": "We learn it
 //! with an MLP V_theta regressed on rollout targets {x0, min_tau h(phi_tau(x0))}").
 
+use crate::error::{check_count, check_positive};
 use crate::nn::{export_mlp, init_mlp, mlp, train};
 use crate::rng::SplitMix64;
 use crate::tape::{Tape, Var};
@@ -11,11 +12,11 @@ use nalgebra::{DMatrix, SVector};
 /// Settings of [`fit_value_network`].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ValueNetSettings {
-    /// Hidden units per layer (two tanh layers).
+    /// Hidden units per layer (two tanh layers): 1 to `ds_models::neural::MAX_WIDTH`.
     pub hidden: usize,
-    /// Full-batch Adam steps.
+    /// Full-batch Adam steps, at most [`MAX_TRAINING_ITERATIONS`](crate::MAX_TRAINING_ITERATIONS).
     pub iterations: usize,
-    /// Adam's step size at the start (cosine decay to 1%).
+    /// Adam's step size at the start (finite, > 0; cosine decay to 1%).
     pub learning_rate: f64,
     /// Seed of the initialisation.
     pub seed: u64,
@@ -41,7 +42,7 @@ pub struct ValueNetFit<const N: usize> {
     pub loss: f64,
 }
 
-/// Progress of [`fit_value_network`], every 100 steps and after the last.
+/// Progress of [`fit_value_network`]: before the first step, every 100 steps and after the last.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ValueNetProgress {
     /// Adam steps done.
@@ -60,9 +61,10 @@ pub fn fit_value_network<const N: usize>(
     progress: &mut dyn FnMut(ValueNetProgress),
 ) -> Result<ValueNetFit<N>, Error> {
     if states.len() != targets.len() {
-        return Err(Error::InvalidSetting {
-            what: "targets",
-            reason: "need one target per state",
+        return Err(Error::SizeMismatch {
+            what: "value-network targets (one per state)",
+            expected: states.len(),
+            found: targets.len(),
         });
     }
     if states.len() < 10 {
@@ -72,23 +74,24 @@ pub fn fit_value_network<const N: usize>(
             found: states.len(),
         });
     }
-    if settings.hidden == 0 || settings.hidden > ds_models::neural::MAX_WIDTH {
-        return Err(Error::InvalidSetting {
-            what: "hidden",
-            reason: "must be 1 to 64 units",
+    check_count("hidden", settings.hidden, 1, ds_models::neural::MAX_WIDTH)?;
+    check_positive("learning_rate", settings.learning_rate)?;
+    check_count(
+        "iterations",
+        settings.iterations,
+        0,
+        crate::MAX_TRAINING_ITERATIONS,
+    )?;
+    if let Some(index) = states.iter().position(|x| x.iter().any(|c| !c.is_finite())) {
+        return Err(Error::NonFiniteData {
+            what: "value-network state",
+            index,
         });
     }
-    if !(settings.learning_rate.is_finite() && settings.learning_rate > 0.0) {
-        return Err(Error::InvalidSetting {
-            what: "learning_rate",
-            reason: "must be finite and positive",
-        });
-    }
-    if states.iter().any(|x| x.iter().any(|c| !c.is_finite()))
-        || targets.iter().any(|t| !t.is_finite())
-    {
-        return Err(Error::NotFinite {
-            what: "value-network sample",
+    if let Some(index) = targets.iter().position(|t| !t.is_finite()) {
+        return Err(Error::NonFiniteData {
+            what: "value-network target",
+            index,
         });
     }
     let n = states.len();

@@ -1,6 +1,7 @@
 //! Integration tests of ds-learn: GMM recovery and determinism, the LPV-DS on real LASA data
 //! (certificate, convergence from every demonstration start, determinism), V by rollout on the
-//! learned model against an independent integration, the Python import, and bad input.
+//! learned model against an independent integration, the Python import, and (`bad_input`) bad
+//! input.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use datasets::{load_lasa, Source};
@@ -15,6 +16,7 @@ use nalgebra::{Matrix2, Vector2};
 use reach_value::{Horizon, HorizonRule, RolloutSettings, RolloutValue, ValueFunction};
 use std::path::PathBuf;
 
+mod bad_input;
 mod node;
 
 fn data_dir() -> PathBuf {
@@ -97,7 +99,7 @@ fn gmm_recovers_well_separated_clusters_and_bic_picks_their_number() {
     ));
     assert!(matches!(
         fit_gmm(&[Vector2::new(f64::NAN, 0.0); 50], 2, &settings),
-        Err(Error::NotFinite { .. })
+        Err(Error::NonFiniteData { index: 0, .. })
     ));
 }
 
@@ -123,7 +125,7 @@ fn lpvds_on_jshape_is_certified_converges_and_is_deterministic() {
         assert!(m.symmetric_eigenvalues().min() > 0.0);
     }
     // Reproduction quality and convergence from every demonstration start.
-    let e = evaluate(ds, &demos, dt, 1e-3);
+    let e = evaluate(ds, &demos, dt, 1e-3).unwrap();
     assert!(
         e.converged,
         "worst final distance {}",
@@ -149,13 +151,13 @@ fn lpvds_on_jshape_is_certified_converges_and_is_deterministic() {
 fn reference_minimum(ds: &LpvDs<2>, h: &Ball<2>, x: &Vector2<f64>, t: f64) -> f64 {
     let n = (t / 1e-3).ceil() as usize;
     let dt = t / n as f64;
-    let path = reproduce(ds, *x, dt, n);
+    let path = reproduce(ds, *x, dt, n).unwrap();
     let values: Vec<f64> = path.iter().map(|p| h.value(p)).collect();
     let k = (0..=n)
         .min_by(|&a, &b| values[a].total_cmp(&values[b]))
         .unwrap();
     let from = k.saturating_sub(1);
-    let sub = reproduce(ds, path[from], 2.0 * dt / 1000.0, 1000);
+    let sub = reproduce(ds, path[from], 2.0 * dt / 1000.0, 1000).unwrap();
     sub.iter().map(|p| h.value(p)).fold(values[k], f64::min)
 }
 
@@ -200,7 +202,7 @@ fn rollout_value_on_the_learned_lpvds_matches_an_independent_integration() {
             unsafe_starts += 1;
         }
         // Past the horizon the rollout is inside the eta-ball.
-        let end = reproduce(&ds, *x, s.horizon / 4000.0, 4000);
+        let end = reproduce(&ds, *x, s.horizon / 4000.0, 4000).unwrap();
         assert!((end[4000] - ds.attractor()).norm() <= 1e-3 * (1.0 + 1e-6));
     }
     assert!(worst < 1e-8, "rollout V vs RK4 reference: {worst:e}");

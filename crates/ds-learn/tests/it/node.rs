@@ -25,7 +25,7 @@ fn committed() -> StableNode<2> {
 fn committed_node_converges_from_every_demonstration_start() {
     let (demos, dt) = jshape();
     let ds = committed();
-    let e = evaluate(&ds, &demos, dt, 1e-3);
+    let e = evaluate(&ds, &demos, dt, 1e-3).unwrap();
     assert!(
         e.converged,
         "worst final distance {}",
@@ -52,8 +52,14 @@ fn node_training_is_deterministic_and_stable_by_construction() {
     let b = fit_stable_node(&demos, Vector2::zeros(), &settings, &mut |_| {}).unwrap();
     assert_eq!(a.parameters, b.parameters);
     assert_eq!(a.loss, b.loss);
-    // Progress reported, and training lowered the loss.
-    assert!(!losses.is_empty() && a.loss < losses[0] * 2.0);
+    // Progress reported before the first step (the initial loss) and after the last (the final
+    // loss).
+    assert_eq!(losses.len(), 2, "{losses:?}");
+    assert_eq!(losses[1], a.loss);
+    // Training lowers the loss: 0.351 -> 0.180 (a factor 0.51) in these 60 steps when measured;
+    // the bound leaves room for rounding differences across platforms, not for a trainer that
+    // does not train.
+    assert!(a.loss < 0.6 * losses[0], "{losses:?}");
     // Another seed gives other weights.
     let c = fit_stable_node(
         &demos,
@@ -83,7 +89,7 @@ fn node_training_rejects_bad_input() {
     };
     assert!(matches!(
         fit_stable_node(&demos, Vector2::zeros(), &bad, &mut |_| {}),
-        Err(Error::InvalidSetting { .. })
+        Err(Error::OutOfRange { what: "decay_rate", value, .. }) if value == -1.0
     ));
     let mut nan = demos[..1].to_vec();
     nan[0].positions[3].x = f64::NAN;
@@ -94,7 +100,12 @@ fn node_training_rejects_bad_input() {
             &NodeSettings::default(),
             &mut |_| {}
         ),
-        Err(Error::NotFinite { .. })
+        Err(Error::NonFiniteSample {
+            demonstration: 0,
+            sample: 3,
+            quantity: "position",
+            ..
+        })
     ));
     let few = vec![Trajectory {
         positions: vec![Vector2::new(1.0, 0.0); 3],
@@ -116,7 +127,11 @@ fn node_training_rejects_bad_input() {
             &ValueNetSettings::default(),
             &mut |_| {}
         ),
-        Err(Error::InvalidSetting { .. })
+        Err(Error::SizeMismatch {
+            expected: 20,
+            found: 19,
+            ..
+        })
     ));
 }
 
