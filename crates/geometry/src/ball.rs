@@ -1,9 +1,9 @@
 //! Balls (circles, spheres) of any dimension: the paper's h(x) = ||x - x_obs|| - r.
 
 use crate::finite::{
-    check_point, check_positive, evaluate_with, norm, smoothness_with, unit, value_with,
+    check_point, check_positive, curvature_with, evaluate_with, norm, unit, value_with,
 };
-use crate::{Error, SafetyFunction, SafetyValue, Smoothness};
+use crate::{Curvature, Error, SafetyFunction, SafetyValue, CONVEX};
 use nalgebra::SVector;
 
 /// A ball of radius `radius` around `centre`, with the exact signed distance
@@ -56,16 +56,9 @@ impl<const N: usize> SafetyFunction<N> for Ball<N> {
         value_with(x, |x| norm(&(x - self.centre)) - self.radius)
     }
 
-    /// ||x - c|| is smooth away from c, with unit gradient and Hessian (I - n n^T) / ||x - c||,
-    /// inside the ball as outside.
+    /// ||x - c|| - r is convex, kink at c included (its gradient there, 0, is a subgradient).
     #[inline]
-    fn smoothness_on_ball(&self, centre: &SVector<f64, N>, radius: f64) -> Option<Smoothness> {
-        smoothness_with(centre, radius, || {
-            let gap = norm(&(centre - self.centre)) - radius;
-            (gap > 0.0).then(|| Smoothness {
-                gradient: 1.0,
-                curvature: 1.0 / gap,
-            })
-        })
+    fn curvature_on_ball(&self, centre: &SVector<f64, N>, radius: f64) -> Option<Curvature> {
+        curvature_with(centre, radius, || Some(CONVEX))
     }
 }

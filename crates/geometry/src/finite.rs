@@ -9,9 +9,9 @@
 //! - at a finite state the answer is finite, or NaN where it cannot be computed (an intermediate
 //!   overflowed): a shape's formula never leaks an infinity or a half-NaN answer;
 //! - a ball bound with a non-finite centre, or a radius that is negative or not finite, is NaN
-//!   (`lower_bound_on_ball`) or `None` (`smoothness_on_ball`).
+//!   (`lower_bound_on_ball`) or `None` (`curvature_on_ball`).
 
-use crate::{Error, SafetyValue, Smoothness};
+use crate::{Curvature, Error, SafetyValue};
 use nalgebra::SVector;
 
 /// The largest coordinate, length or margin (in the state's length unit) a shape accepts.
@@ -30,7 +30,9 @@ const DIRECT_NORM_SQUARED: std::ops::RangeInclusive<f64> = 1e-280..=1e280;
 /// Whether every entry is finite.
 #[inline]
 pub(crate) fn all_finite<const N: usize>(v: &SVector<f64, N>) -> bool {
-    v.iter().all(|c| c.is_finite())
+    // On the slice: nalgebra's strided matrix iterator does not unroll, and this is on every
+    // evaluation.
+    v.as_slice().iter().all(|c| c.is_finite())
 }
 
 /// The Euclidean norm without overflow or underflow: bit-identical to `v.norm()` whenever the
@@ -161,19 +163,19 @@ pub(crate) fn bound_with<const N: usize>(
     }
 }
 
-/// The rule for `smoothness_on_ball`: `None` for an improper ball and for a bound that is not
+/// The rule for `curvature_on_ball`: `None` for an improper ball and for a bound that is not
 /// finite (an infinite bound says nothing; `None` is the sound answer).
 #[inline]
-pub(crate) fn smoothness_with<const N: usize>(
+pub(crate) fn curvature_with<const N: usize>(
     centre: &SVector<f64, N>,
     radius: f64,
-    f: impl FnOnce() -> Option<Smoothness>,
-) -> Option<Smoothness> {
+    f: impl FnOnce() -> Option<Curvature>,
+) -> Option<Curvature> {
     if !proper_ball(centre, radius) {
         return None;
     }
     f().filter(|s| {
-        s.gradient.is_finite() && s.curvature.is_finite() && s.gradient >= 0.0 && s.curvature >= 0.0
+        s.gradient.is_finite() && s.concavity.is_finite() && s.gradient >= 0.0 && s.concavity >= 0.0
     })
 }
 

@@ -23,7 +23,7 @@
 //!   never 0 for NaN;
 //! - [`SafetyFunction::lower_bound_on_ball`] is NaN for a non-finite centre or a radius that is
 //!   negative or not finite, and otherwise never above the minimum of h over the ball;
-//!   [`SafetyFunction::smoothness_on_ball`] is `None` there.
+//!   [`SafetyFunction::curvature_on_ball`] is `None` there.
 //!
 //! Callers treat a non-finite h as "cannot be certified", never as safe.
 //!
@@ -101,16 +101,21 @@ pub struct SafetyValue<const N: usize> {
     pub gradient: SVector<f64, N>,
 }
 
-/// Bounds on the first and second derivatives of h over a ball, for the minimum search of the value
-/// function (docs/math.md, "Minimum search"): on the ball, h is differentiable with
-/// ||grad h|| <= `gradient`, and grad h is `curvature`-Lipschitz (||Hess h|| <= `curvature` where the
-/// Hessian exists).
+/// Bounds on how h bends over a ball, for the minimum search of the value function (docs/math.md,
+/// "Minimum search"): for every y, z in the ball, with g(y) the gradient [`SafetyFunction::evaluate`]
+/// returns at y (a subgradient where h has a kink),
+///
+/// ||g(y)|| <= `gradient` and h(z) >= h(y) + g(y) . (z - y) - (`concavity` / 2) ||z - y||^2.
+///
+/// A convex h (the signed distance to a convex shape, kinks included) has concavity 0 on every
+/// ball; a C^2 h has at most the largest negative eigenvalue of its Hessian there.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Smoothness {
+pub struct Curvature {
     /// Upper bound of ||grad h|| on the ball (1 for a signed distance).
     pub gradient: f64,
-    /// Upper bound of the Lipschitz constant of grad h on the ball (1 / length unit).
-    pub curvature: f64,
+    /// The weak-convexity constant: h + (concavity / 2) ||x||^2 is convex on the ball
+    /// (1 / length unit; 0 for a convex h).
+    pub concavity: f64,
 }
 
 /// A safety function h: R^N -> R with the failure region {h < 0} (paper, Sec. "Backward
@@ -141,13 +146,13 @@ pub trait SafetyFunction<const N: usize>: Send + Sync {
         finite::bound_with(centre, radius, || self.value(centre) - radius)
     }
 
-    /// Bounds of grad h and of its Lipschitz constant over the closed ball of `radius` around
-    /// `centre`, or `None` where h may not be differentiable there (a kink, a ridge of the
-    /// distance to a non-convex shape) or no bound is known (the default). `None` is always
+    /// Bounds of grad h and of h's concavity over the closed ball of `radius` around `centre`
+    /// (see [`Curvature`]), or `None` where no bound is known (the default), e.g. across a ridge
+    /// of the distance to a non-convex shape, where h bends down without limit. `None` is always
     /// sound: the minimum search then falls back to [`SafetyFunction::lower_bound_on_ball`] and
     /// finer intervals (docs/math.md, "Minimum search"). `None` for a non-finite centre or a
     /// radius that is negative or not finite.
-    fn smoothness_on_ball(&self, centre: &SVector<f64, N>, radius: f64) -> Option<Smoothness> {
+    fn curvature_on_ball(&self, centre: &SVector<f64, N>, radius: f64) -> Option<Curvature> {
         let _ = (centre, radius);
         None
     }
@@ -163,8 +168,8 @@ impl<const N: usize, T: SafetyFunction<N> + ?Sized> SafetyFunction<N> for &T {
     fn lower_bound_on_ball(&self, centre: &SVector<f64, N>, radius: f64) -> f64 {
         (**self).lower_bound_on_ball(centre, radius)
     }
-    fn smoothness_on_ball(&self, centre: &SVector<f64, N>, radius: f64) -> Option<Smoothness> {
-        (**self).smoothness_on_ball(centre, radius)
+    fn curvature_on_ball(&self, centre: &SVector<f64, N>, radius: f64) -> Option<Curvature> {
+        (**self).curvature_on_ball(centre, radius)
     }
 }
 
@@ -178,8 +183,8 @@ impl<const N: usize, T: SafetyFunction<N> + ?Sized> SafetyFunction<N> for Box<T>
     fn lower_bound_on_ball(&self, centre: &SVector<f64, N>, radius: f64) -> f64 {
         (**self).lower_bound_on_ball(centre, radius)
     }
-    fn smoothness_on_ball(&self, centre: &SVector<f64, N>, radius: f64) -> Option<Smoothness> {
-        (**self).smoothness_on_ball(centre, radius)
+    fn curvature_on_ball(&self, centre: &SVector<f64, N>, radius: f64) -> Option<Curvature> {
+        (**self).curvature_on_ball(centre, radius)
     }
 }
 
@@ -193,17 +198,13 @@ impl<const N: usize, T: SafetyFunction<N> + ?Sized> SafetyFunction<N> for std::s
     fn lower_bound_on_ball(&self, centre: &SVector<f64, N>, radius: f64) -> f64 {
         (**self).lower_bound_on_ball(centre, radius)
     }
-    fn smoothness_on_ball(&self, centre: &SVector<f64, N>, radius: f64) -> Option<Smoothness> {
-        (**self).smoothness_on_ball(centre, radius)
+    fn curvature_on_ball(&self, centre: &SVector<f64, N>, radius: f64) -> Option<Curvature> {
+        (**self).curvature_on_ball(centre, radius)
     }
 }
 
-/// The smoothness of the distance to a convex set outside it: where the distance is at least
-/// `clearance` > 0 it is differentiable with unit gradient and its Hessian is at most 1 / distance
-/// (docs/math.md, "Minimum search"). `None` when `clearance` is not positive (or NaN).
-pub(crate) fn convex_exterior(clearance: f64) -> Option<Smoothness> {
-    (clearance > 0.0 && clearance.is_finite()).then(|| Smoothness {
-        gradient: 1.0,
-        curvature: 1.0 / clearance,
-    })
-}
+/// A convex h: unit-Lipschitz, no concavity, on every ball (docs/math.md, "Minimum search").
+pub(crate) const CONVEX: Curvature = Curvature {
+    gradient: 1.0,
+    concavity: 0.0,
+};

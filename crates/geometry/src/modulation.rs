@@ -33,6 +33,27 @@ pub trait ModulationGeometry<const N: usize>: Send + Sync {
     }
 }
 
+macro_rules! forward_modulation {
+    ($($wrapper:ty),*) => {$(
+        impl<const N: usize, T: ModulationGeometry<N> + ?Sized> ModulationGeometry<N> for $wrapper {
+            fn gamma(&self, x: &SVector<f64, N>) -> f64 {
+                (**self).gamma(x)
+            }
+            fn normal(&self, x: &SVector<f64, N>) -> SVector<f64, N> {
+                (**self).normal(x)
+            }
+            fn reference_point(&self) -> SVector<f64, N> {
+                (**self).reference_point()
+            }
+            fn reference_direction(&self, x: &SVector<f64, N>) -> SVector<f64, N> {
+                (**self).reference_direction(x)
+            }
+        }
+    )*};
+}
+
+forward_modulation!(&T, Box<T>, std::sync::Arc<T>);
+
 /// The rule for Gamma: NaN at a non-finite state or where the formula overflowed.
 #[inline]
 fn gamma_with<const N: usize>(x: &SVector<f64, N>, f: impl FnOnce(&SVector<f64, N>) -> f64) -> f64 {

@@ -12,11 +12,11 @@
 //! distances in any dimension; the tests check them against parry.
 
 use crate::finite::{
-    all_finite, check_point, check_positive, evaluate_with, nan_value, norm, power_of_two_scale,
-    smoothness_with, unit, value_with,
+    all_finite, check_point, check_positive, curvature_with, evaluate_with, nan_value, norm,
+    power_of_two_scale, unit, value_with,
 };
 use crate::frame::{from_projection, Frame, Local, MIN_FEATURE_SQUARED};
-use crate::{convex_exterior, Error, SafetyFunction, SafetyValue, Smoothness};
+use crate::{Curvature, Error, SafetyFunction, SafetyValue, CONVEX};
 use nalgebra::{SMatrix, SVector, Vector2, Vector3};
 use parry2d_f64::query::PointQuery as _;
 use parry3d_f64::query::PointQuery as _;
@@ -186,11 +186,9 @@ impl SafetyFunction<2> for ConvexPolygon {
     fn value(&self, x: &Vector2<f64>) -> f64 {
         self.boundary.value(x)
     }
-    /// The distance to a convex set is smooth outside it (docs/math.md, "Minimum search").
-    fn smoothness_on_ball(&self, centre: &SVector<f64, 2>, radius: f64) -> Option<Smoothness> {
-        smoothness_with(centre, radius, || {
-            convex_exterior(self.lower_bound_on_ball(centre, radius))
-        })
+    /// The signed distance to a convex set is convex (docs/math.md, "Minimum search").
+    fn curvature_on_ball(&self, centre: &SVector<f64, 2>, radius: f64) -> Option<Curvature> {
+        curvature_with(centre, radius, || Some(CONVEX))
     }
 }
 
@@ -334,11 +332,9 @@ impl SafetyFunction<3> for ConvexPolyhedron {
     fn value(&self, x: &Vector3<f64>) -> f64 {
         self.boundary.value(x)
     }
-    /// The distance to a convex set is smooth outside it (docs/math.md, "Minimum search").
-    fn smoothness_on_ball(&self, centre: &SVector<f64, 3>, radius: f64) -> Option<Smoothness> {
-        smoothness_with(centre, radius, || {
-            convex_exterior(self.lower_bound_on_ball(centre, radius))
-        })
+    /// The signed distance to a convex set is convex (docs/math.md, "Minimum search").
+    fn curvature_on_ball(&self, centre: &SVector<f64, 3>, radius: f64) -> Option<Curvature> {
+        curvature_with(centre, radius, || Some(CONVEX))
     }
 }
 
@@ -428,11 +424,9 @@ impl<const N: usize> SafetyFunction<N> for Cuboid<N> {
             }
         })
     }
-    /// The distance to a convex set is smooth outside it (docs/math.md, "Minimum search").
-    fn smoothness_on_ball(&self, centre: &SVector<f64, N>, radius: f64) -> Option<Smoothness> {
-        smoothness_with(centre, radius, || {
-            convex_exterior(self.lower_bound_on_ball(centre, radius))
-        })
+    /// The signed distance to a convex set is convex (docs/math.md, "Minimum search").
+    fn curvature_on_ball(&self, centre: &SVector<f64, N>, radius: f64) -> Option<Curvature> {
+        curvature_with(centre, radius, || Some(CONVEX))
     }
 }
 
@@ -494,10 +488,8 @@ impl<const N: usize> SafetyFunction<N> for Capsule<N> {
 
     /// h + radius is the distance to the segment (a convex set), smooth away from it, inside the
     /// capsule as outside.
-    fn smoothness_on_ball(&self, centre: &SVector<f64, N>, radius: f64) -> Option<Smoothness> {
-        smoothness_with(centre, radius, || {
-            convex_exterior(self.value(centre) + self.radius - radius)
-        })
+    fn curvature_on_ball(&self, centre: &SVector<f64, N>, radius: f64) -> Option<Curvature> {
+        curvature_with(centre, radius, || Some(CONVEX))
     }
 }
 

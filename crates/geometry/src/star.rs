@@ -1,10 +1,10 @@
 //! 2-D star-shaped obstacles with a boundary radius r(phi) around a centre.
 
 use crate::finite::{
-    bound_with, check_coordinate, check_point, check_positive, evaluate_with, norm,
-    smoothness_with, unit, value_with,
+    bound_with, check_coordinate, check_point, check_positive, curvature_with, evaluate_with, norm,
+    unit, value_with,
 };
-use crate::{Error, Outline, SafetyFunction, SafetyValue, Smoothness, MAX_OUTLINE_VERTICES};
+use crate::{Curvature, Error, Outline, SafetyFunction, SafetyValue, MAX_OUTLINE_VERTICES};
 use nalgebra::{SVector, Vector2};
 
 /// The "flower" radius profile r(phi) = mean + amplitude cos(lobes (phi - orientation)), the
@@ -197,21 +197,21 @@ impl SafetyFunction<2> for StarShape {
         })
     }
 
-    /// Away from the centre (rho >= rho_min > 0 on the ball) h = rho - r(phi) is smooth:
+    /// Away from the centre (rho >= rho_min > 0 on the ball) h = rho - r(phi) is C^2:
     /// ||grad h|| <= sqrt(1 + (|a| k / rho_min)^2), and with ||Hess rho|| = 1 / rho,
     /// ||grad phi|| = 1 / rho, ||Hess phi|| = 1 / rho^2,
-    /// ||Hess h|| <= 1 / rho_min + (|a| k^2 + |a| k) / rho_min^2.
-    fn smoothness_on_ball(&self, centre: &SVector<f64, 2>, radius: f64) -> Option<Smoothness> {
-        smoothness_with(centre, radius, || {
+    /// ||Hess h|| <= 1 / rho_min + (|a| k^2 + |a| k) / rho_min^2, which bounds its concavity.
+    fn curvature_on_ball(&self, centre: &SVector<f64, 2>, radius: f64) -> Option<Curvature> {
+        curvature_with(centre, radius, || {
             let rho_min = norm(&(centre - self.centre)) - radius;
             if rho_min <= 0.0 {
                 return None;
             }
             let slope = self.profile.max_slope();
             let bend = self.profile.max_bend();
-            Some(Smoothness {
+            Some(Curvature {
                 gradient: (1.0 + (slope / rho_min).powi(2)).sqrt(),
-                curvature: 1.0 / rho_min + (bend + slope) / (rho_min * rho_min),
+                concavity: 1.0 / rho_min + (bend + slope) / (rho_min * rho_min),
             })
         })
     }

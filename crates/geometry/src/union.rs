@@ -1,9 +1,9 @@
 //! Several obstacles as one safety function, and a safety margin around one.
 
 use crate::finite::{
-    bound_with, check_coordinate, evaluate_with, min_or_nan, nan_value, smoothness_with, value_with,
+    bound_with, check_coordinate, curvature_with, evaluate_with, min_or_nan, nan_value, value_with,
 };
-use crate::{Error, SafetyFunction, SafetyValue, Smoothness, MAX_COORDINATE};
+use crate::{Curvature, Error, SafetyFunction, SafetyValue, MAX_COORDINATE};
 use nalgebra::SVector;
 
 /// The union of obstacles with the hard minimum h(x) = min_k h_k(x): exact, Lipschitz, not
@@ -65,11 +65,12 @@ impl<const N: usize, S: SafetyFunction<N>> SafetyFunction<N> for Union<S> {
         })
     }
 
-    /// Smooth where one member is the minimum over the whole ball: its upper bound there
-    /// (h_k(c) + G_k r) lies below every other member's lower bound. Elsewhere (where two members
-    /// may cross) the hard minimum has a kink: `None`; also `None` where a member is NaN.
-    fn smoothness_on_ball(&self, centre: &SVector<f64, N>, radius: f64) -> Option<Smoothness> {
-        smoothness_with(centre, radius, || {
+    /// Where one member is the minimum over the whole ball (its upper bound there,
+    /// h_k(c) + G_k r, lies below every other member's lower bound), that member's bounds.
+    /// Elsewhere two members may cross, and the hard minimum bends down without limit there:
+    /// `None`; also `None` where a member is NaN.
+    fn curvature_on_ball(&self, centre: &SVector<f64, N>, radius: f64) -> Option<Curvature> {
+        curvature_with(centre, radius, || {
             let mut k = 0;
             let mut lowest = f64::INFINITY;
             for (i, m) in self.members.iter().enumerate() {
@@ -81,7 +82,7 @@ impl<const N: usize, S: SafetyFunction<N>> SafetyFunction<N> for Union<S> {
                     (k, lowest) = (i, v);
                 }
             }
-            let smooth = self.members[k].smoothness_on_ball(centre, radius)?;
+            let smooth = self.members[k].curvature_on_ball(centre, radius)?;
             let upper = lowest + smooth.gradient * radius;
             let separated = self
                 .members
@@ -180,24 +181,25 @@ impl<const N: usize, S: SafetyFunction<N>> SafetyFunction<N> for SmoothUnion<S> 
         })
     }
 
-    /// The softmin of smooth members is smooth: its gradient is a convex combination of theirs,
-    /// and its Hessian sum_k w_k H_k - beta Cov_w(grad h_k) is at most max_k L_k + beta G^2.
-    fn smoothness_on_ball(&self, centre: &SVector<f64, N>, radius: f64) -> Option<Smoothness> {
-        smoothness_with(centre, radius, || {
+    /// The softmin's gradient is a convex combination of the members', and its Hessian
+    /// sum_k w_k H_k - beta Cov_w(grad h_k) bends down by at most max_k c_k + beta G^2 (c_k the
+    /// members' concavities): the sum of the two.
+    fn curvature_on_ball(&self, centre: &SVector<f64, N>, radius: f64) -> Option<Curvature> {
+        curvature_with(centre, radius, || {
             let mut gradient: f64 = 0.0;
-            let mut curvature: f64 = 0.0;
+            let mut concavity: f64 = 0.0;
             for m in &self.members {
-                let s = m.smoothness_on_ball(centre, radius)?;
+                let s = m.curvature_on_ball(centre, radius)?;
                 // f64::max drops NaN: a member without a finite bound gives none.
-                if !(s.gradient.is_finite() && s.curvature.is_finite()) {
+                if !(s.gradient.is_finite() && s.concavity.is_finite()) {
                     return None;
                 }
                 gradient = gradient.max(s.gradient);
-                curvature = curvature.max(s.curvature);
+                concavity = concavity.max(s.concavity);
             }
-            Some(Smoothness {
+            Some(Curvature {
                 gradient,
-                curvature: curvature + self.sharpness * gradient * gradient,
+                concavity: concavity + self.sharpness * gradient * gradient,
             })
         })
     }
@@ -254,9 +256,9 @@ impl<const N: usize, S: SafetyFunction<N>> SafetyFunction<N> for Inflated<S> {
             self.inner.lower_bound_on_ball(centre, radius) - self.margin
         })
     }
-    fn smoothness_on_ball(&self, centre: &SVector<f64, N>, radius: f64) -> Option<Smoothness> {
-        smoothness_with(centre, radius, || {
-            self.inner.smoothness_on_ball(centre, radius)
+    fn curvature_on_ball(&self, centre: &SVector<f64, N>, radius: f64) -> Option<Curvature> {
+        curvature_with(centre, radius, || {
+            self.inner.curvature_on_ball(centre, radius)
         })
     }
 }

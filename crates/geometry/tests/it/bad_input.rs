@@ -207,19 +207,19 @@ fn bound_holds<const N: usize>(
     tolerance: f64,
 ) -> Result<(), TestCaseError> {
     let bound = h.lower_bound_on_ball(centre, radius);
-    let smooth = h.smoothness_on_ball(centre, radius);
+    let curvature = h.curvature_on_ball(centre, radius);
     let proper = centre.iter().all(|c| c.is_finite()) && radius.is_finite() && radius >= 0.0;
     if !proper {
         prop_assert!(
             bound.is_nan(),
             "bound {bound} for ball {centre:?}, {radius}"
         );
-        prop_assert!(smooth.is_none());
+        prop_assert!(curvature.is_none());
         return Ok(());
     }
     prop_assert!(bound.is_nan() || bound.is_finite());
-    if let Some(s) = smooth {
-        prop_assert!(s.gradient.is_finite() && s.curvature.is_finite());
+    if let Some(s) = curvature {
+        prop_assert!(s.gradient.is_finite() && s.concavity.is_finite());
     }
     if bound.is_nan() {
         return Ok(());
@@ -293,7 +293,7 @@ fn flower_star() -> StarShape {
 }
 
 /// A member written elsewhere that breaks the contract: NaN value at every state, NaN
-/// smoothness bounds, and -inf ball bounds.
+/// curvature bounds, and -inf ball bounds.
 struct Broken;
 impl SafetyFunction<2> for Broken {
     fn evaluate(&self, _: &Vector2<f64>) -> SafetyValue<2> {
@@ -305,10 +305,10 @@ impl SafetyFunction<2> for Broken {
     fn lower_bound_on_ball(&self, _: &Vector2<f64>, _: f64) -> f64 {
         -INF
     }
-    fn smoothness_on_ball(&self, _: &Vector2<f64>, _: f64) -> Option<geometry::Smoothness> {
-        Some(geometry::Smoothness {
+    fn curvature_on_ball(&self, _: &Vector2<f64>, _: f64) -> Option<geometry::Curvature> {
+        Some(geometry::Curvature {
             gradient: NAN,
-            curvature: NAN,
+            concavity: NAN,
         })
     }
 }
@@ -406,12 +406,12 @@ fn cases() -> Vec<(&'static str, Check)> {
                 nan_value(inflated.value(&x))?;
                 nan_value(inflated.lower_bound_on_ball(&x, 0.1))?;
                 let bounds = [
-                    union.smoothness_on_ball(&x, 0.1),
-                    smooth.smoothness_on_ball(&x, 0.1),
-                    inflated.smoothness_on_ball(&x, 0.1),
+                    union.curvature_on_ball(&x, 0.1),
+                    smooth.curvature_on_ball(&x, 0.1),
+                    inflated.curvature_on_ball(&x, 0.1),
                 ];
                 if let Some(s) = bounds.iter().flatten().next() {
-                    return Err(format!("smoothness {s:?} from a NaN bound"));
+                    return Err(format!("curvature {s:?} from a NaN bound"));
                 }
                 Ok(())
             }),
@@ -1142,7 +1142,7 @@ proptest! {
             };
             contract(&star, &y, reference, tolerance(scale_of(&y, c.amax() + size)), false)?;
             bound_holds(&star, &y, size * 0.1, tolerance(scale_of(&y, c.amax() + size)))?;
-            prop_assert!(star.smoothness_on_ball(&y, NAN).is_none());
+            prop_assert!(star.curvature_on_ball(&y, NAN).is_none());
         }
     }
 

@@ -5,9 +5,9 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 mod bad_input;
+mod curvature;
 mod modulation;
 mod shapes;
-mod smoothness;
 
 use geometry::SafetyFunction;
 use nalgebra::SVector;

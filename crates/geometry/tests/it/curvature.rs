@@ -1,6 +1,7 @@
 //! The bounds the minimum search relies on (docs/math.md, "Minimum search"): on random balls,
-//! `lower_bound_on_ball` is below h at every sampled point, and where `smoothness_on_ball` answers,
-//! ||grad h|| and the difference quotients of grad h stay within its bounds.
+//! `lower_bound_on_ball` is below h at every sampled point, and where `curvature_on_ball` answers,
+//! the gradient bound and the weak-convexity inequality
+//! h(z) >= h(y) + g(y) . (z - y) - (c / 2) ||z - y||^2 hold for sampled pairs.
 
 use geometry::{
     Ball, Capsule, ConvexPolygon, ConvexPolyhedron, Cuboid, Flower, Inflated, SafetyFunction,
@@ -19,17 +20,17 @@ fn in_ball<const N: usize>(rng: &mut SmallRng, c: &SVector<f64, N>, r: f64) -> S
     }
 }
 
-/// Checks both bounds of `h` on `balls` random balls around `region` (a box half-width), and
-/// returns how many balls had a smoothness bound (so that a test can insist it is not vacuous).
+/// Checks both bounds of `h` on 400 random balls in a box of half-width `region`, and returns how
+/// many balls had a curvature bound (so that a test can insist it is not vacuous).
 fn check_bounds<const N: usize>(h: &impl SafetyFunction<N>, region: f64, seed: u64) -> usize {
     let mut rng = SmallRng::seed_from_u64(seed);
-    let mut smooth_balls = 0;
+    let mut bounded_balls = 0;
     for _ in 0..400 {
         let c = SVector::<f64, N>::from_fn(|_, _| rng.random_range(-region..region));
-        let r = 10f64.powf(rng.random_range(-3.0..0.0));
+        let r = 10f64.powf(rng.random_range(-3.0..0.3));
         let lower = h.lower_bound_on_ball(&c, r);
-        let smooth = h.smoothness_on_ball(&c, r);
-        smooth_balls += usize::from(smooth.is_some());
+        let curvature = h.curvature_on_ball(&c, r);
+        bounded_balls += usize::from(curvature.is_some());
         for _ in 0..40 {
             let (y, z) = (in_ball(&mut rng, &c, r), in_ball(&mut rng, &c, r));
             let (sy, sz) = (h.evaluate(&y), h.evaluate(&z));
@@ -38,28 +39,30 @@ fn check_bounds<const N: usize>(h: &impl SafetyFunction<N>, region: f64, seed: u
                 "h({y:?}) = {} below the ball bound {lower}",
                 sy.value
             );
-            if let Some(s) = smooth {
-                assert!(sy.gradient.norm() <= s.gradient * (1.0 + 1e-12) + 1e-12);
-                let quotient = (sy.gradient - sz.gradient).norm() / (y - z).norm();
+            if let Some(b) = curvature {
+                assert!(sy.gradient.norm() <= b.gradient * (1.0 + 1e-12) + 1e-12);
+                let model = sy.value + sy.gradient.dot(&(z - y))
+                    - 0.5 * b.concavity * (z - y).norm_squared();
                 assert!(
-                    quotient <= s.curvature * (1.0 + 1e-9) + 1e-9,
-                    "grad h quotient {quotient} above the curvature bound {}",
-                    s.curvature
+                    sz.value >= model - 1e-12 * (1.0 + sz.value.abs()),
+                    "h(z) = {} below the weak-convexity model {model} (concavity {})",
+                    sz.value,
+                    b.concavity
                 );
             }
         }
     }
-    smooth_balls
+    bounded_balls
 }
 
 #[test]
-fn balls_capsules_and_boxes_keep_their_bounds() {
+fn convex_shapes_are_convex_on_every_ball() {
     let ball = Ball::new(Vector3::new(0.2, -0.1, 0.3), 0.4).unwrap();
-    assert!(check_bounds(&ball, 1.5, 1) > 300);
+    assert_eq!(check_bounds(&ball, 1.5, 1), 400);
     let capsule = Capsule::new(Vector2::new(-0.5, 0.0), Vector2::new(0.5, 0.2), 0.3).unwrap();
-    assert!(check_bounds(&capsule, 1.5, 2) > 300);
+    assert_eq!(check_bounds(&capsule, 1.5, 2), 400);
     let cuboid = Cuboid::axis_aligned(Vector3::zeros(), Vector3::new(0.3, 0.5, 0.2)).unwrap();
-    assert!(check_bounds(&cuboid, 1.5, 3) > 100);
+    assert_eq!(check_bounds(&cuboid, 1.5, 3), 400);
     let polygon = ConvexPolygon::new(&[
         Vector2::new(0.0, 0.0),
         Vector2::new(1.0, 0.1),
@@ -67,7 +70,7 @@ fn balls_capsules_and_boxes_keep_their_bounds() {
         Vector2::new(-0.2, 0.5),
     ])
     .unwrap();
-    assert!(check_bounds(&polygon, 2.0, 4) > 100);
+    assert_eq!(check_bounds(&polygon, 2.0, 4), 400);
     let polyhedron = ConvexPolyhedron::new(&[
         Vector3::new(0.0, 0.0, 0.0),
         Vector3::new(1.0, 0.0, 0.0),
@@ -75,7 +78,7 @@ fn balls_capsules_and_boxes_keep_their_bounds() {
         Vector3::new(0.0, 0.0, 1.0),
     ])
     .unwrap();
-    assert!(check_bounds(&polyhedron, 2.0, 5) > 100);
+    assert_eq!(check_bounds(&polyhedron, 2.0, 5), 400);
 }
 
 #[test]
@@ -90,17 +93,17 @@ fn stars_and_combinations_keep_their_bounds() {
         },
     )
     .unwrap();
-    assert!(check_bounds(&star, 2.5, 6) > 300);
+    assert!(check_bounds(&star, 2.5, 6) > 250);
     let balls = [
         Ball::new(Vector2::new(-0.6, 0.0), 0.3).unwrap(),
         Ball::new(Vector2::new(0.6, 0.1), 0.2).unwrap(),
     ];
     let union = Union::new(balls.to_vec()).unwrap();
-    assert!(check_bounds(&union, 1.5, 7) > 200);
+    assert!(check_bounds(&union, 1.5, 7) > 150);
     let smooth = SmoothUnion::new(balls.to_vec(), 20.0).unwrap();
-    assert!(check_bounds(&smooth, 1.5, 8) > 200);
+    assert_eq!(check_bounds(&smooth, 1.5, 8), 400);
     let inflated = Inflated::new(balls[0], 0.1).unwrap();
-    assert!(check_bounds(&inflated, 1.5, 9) > 300);
+    assert_eq!(check_bounds(&inflated, 1.5, 9), 400);
 }
 
 #[test]
@@ -125,24 +128,34 @@ fn the_star_ball_bound_tightens_as_the_ball_shrinks() {
 }
 
 #[test]
-fn kinks_have_no_smoothness_bound() {
-    let ball = Ball::new(Vector2::zeros(), 0.5).unwrap();
-    // A ball around the centre, where ||x - c|| has its kink.
-    assert!(ball
-        .smoothness_on_ball(&Vector2::new(0.01, 0.0), 0.1)
+fn where_h_bends_down_without_limit_there_is_no_bound() {
+    // The star's centre, where rho - r(phi) has no weak-convexity constant.
+    let star = StarShape::flower(
+        Vector2::zeros(),
+        Flower {
+            mean_radius: 1.0,
+            amplitude: 0.3,
+            lobes: 4,
+            orientation: 0.0,
+        },
+    )
+    .unwrap();
+    assert!(star
+        .curvature_on_ball(&Vector2::new(0.01, 0.0), 0.1)
         .is_none());
-    // Two balls whose boundaries of influence cross: the hard union's kink.
+    // Two balls whose regions of influence meet: the hard union's concave kink.
     let union = Union::new(vec![
         Ball::new(Vector2::new(-1.0, 0.0), 0.5).unwrap(),
         Ball::new(Vector2::new(1.0, 0.0), 0.5).unwrap(),
     ])
     .unwrap();
-    assert!(union.smoothness_on_ball(&Vector2::zeros(), 0.1).is_none());
+    assert!(union.curvature_on_ball(&Vector2::zeros(), 0.1).is_none());
     assert!(union
-        .smoothness_on_ball(&Vector2::new(-0.9, 1.0), 0.1)
+        .curvature_on_ball(&Vector2::new(-0.9, 1.0), 0.1)
         .is_some());
     // NaN never yields a bound.
+    let ball = Ball::new(Vector2::zeros(), 0.5).unwrap();
     assert!(ball
-        .smoothness_on_ball(&Vector2::new(f64::NAN, 0.0), 0.1)
+        .curvature_on_ball(&Vector2::new(f64::NAN, 0.0), 0.1)
         .is_none());
 }
