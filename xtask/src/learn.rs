@@ -58,7 +58,7 @@ pub fn fit(
     })
     .with_context(|| format!("fitting {shape}"))?;
     let seconds = start.elapsed().as_secs_f64();
-    let evaluation = evaluate(&fit.ds, &demos, dt, 1e-3);
+    let evaluation = evaluate(&fit.ds, &demos, dt, 1e-3)?;
     Ok((fit, evaluation, seconds))
 }
 

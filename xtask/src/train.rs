@@ -37,7 +37,7 @@ pub fn train_node(
     })
     .with_context(|| format!("training the Neural ODE on {shape}"))?;
     let seconds = start.elapsed().as_secs_f64();
-    let evaluation = evaluate(&fit.ds, &demos, dt, 1e-3);
+    let evaluation = evaluate(&fit.ds, &demos, dt, 1e-3)?;
     Ok((fit, evaluation, seconds))
 }
 

@@ -325,7 +325,7 @@ fn check_state<const N: usize>(x0: &SVector<f64, N>) -> Result<(), Error> {
 }
 
 fn finite<const N: usize>(v: &SVector<f64, N>) -> bool {
-    v.iter().all(|c| c.is_finite())
+    ds_models::all_finite(v)
 }
 
 /// Why a run ended early.

@@ -46,7 +46,7 @@ fn bench(c: &mut Criterion) {
     let loose = RolloutSettings {
         relative_tolerance: 1e-5,
         absolute_tolerance: 1e-8,
-        samples_per_step: 2,
+        samples_per_step: 1,
         ..settings
     };
     let vl = RolloutValue::new(&ds, ball, loose).unwrap();

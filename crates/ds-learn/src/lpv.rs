@@ -329,7 +329,9 @@ fn regress(
     let mut phi = faer::Mat::<f64>::zeros(rows, 4 * k);
     let mut y = faer::Mat::<f64>::zeros(rows, 1);
     for (i, (xi, vi)) in x.iter().zip(v).enumerate() {
-        probe.posteriors(xi, &mut gamma);
+        probe
+            .posteriors(xi, &mut gamma)
+            .map_err(Error::Uncertified)?;
         let e = errors[i];
         for (c, g) in gamma.iter().enumerate() {
             // (A e)_1 = a11 e1 + a12 e2, (A e)_2 = a21 e1 + a22 e2.

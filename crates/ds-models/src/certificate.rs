@@ -177,13 +177,21 @@ impl<const N: usize> StabilityCertificate<N> {
             });
         }
         let max_real_part = max_real_eigenvalue(a);
-        if max_real_part >= -1e-12 * a.amax().max(1.0) {
-            return Err(Error::UnstableSystem { max_real_part });
-        }
+        check_hurwitz(a, max_real_part)?;
         let p = solve_lyapunov(a, q)?;
+        if p.iter().any(|v| !v.is_finite()) {
+            return Err(Error::IllConditionedLyapunov {
+                max_real_part,
+                defect: "overflows",
+            });
+        }
         let eig = symmetric_eigenvalues(&p);
         if eig.min() <= 0.0 {
-            return Err(Error::UnstableSystem { max_real_part });
+            // Lyapunov's theorem gives P > 0 for a Hurwitz A: this is rounding, not instability.
+            return Err(Error::IllConditionedLyapunov {
+                max_real_part,
+                defect: "is not positive definite after rounding",
+            });
         }
         // alpha = lambda_min(L^-1 Q L^-T) with P = L L^T.
         let pd = to_dynamic(&p);
@@ -284,7 +292,7 @@ impl<const N: usize> StabilityCertificate<N> {
     }
 
     /// The level l of the terminal sublevel set {V_L <= l}, which lies inside the ball
-    /// ||x - x*|| <= eta (Assumption 2 and MATH-NOTES "Horizon"): c1 eta^2 for the quadratic form,
+    /// ||x - x*|| <= eta (Assumption 2 and docs/math.md, "Horizon"): c1 eta^2 for the quadratic form,
     /// and for a learned V_L the minimum of V_L on the eta-sphere (a sublevel set of a V_L that
     /// is star-shaped about x* and below that minimum cannot reach the sphere), never below
     /// c1 eta^2. May be slow for a learned V_L: call it once per value function.
@@ -330,6 +338,27 @@ impl<const N: usize> StabilityCertificate<N> {
             Form::Learned(_) => None,
         }
     }
+}
+
+/// A must be Hurwitz with a margin that survives rounding at its scale: an eigenvalue with
+/// non-negative real part is [`Error::UnstableSystem`]; a negative one within 1e-12 ||A||_max of
+/// the imaginary axis (e.g. [[-1, 1e200], [0, -1]], whose eigenvalues cannot be told from 0 at
+/// that scale) is [`Error::IllConditionedLyapunov`], not "unstable".
+pub(crate) fn check_hurwitz<const N: usize>(
+    a: &SMatrix<f64, N, N>,
+    max_real_part: f64,
+) -> Result<(), Error> {
+    // NaN (an eigen-solver failure) counts as unstable too.
+    if max_real_part.is_nan() || max_real_part >= 0.0 {
+        return Err(Error::UnstableSystem { max_real_part });
+    }
+    if max_real_part >= -1e-12 * a.amax().max(1.0) {
+        return Err(Error::IllConditionedLyapunov {
+            max_real_part,
+            defect: "cannot be computed: the eigenvalues are within rounding of the imaginary axis at the scale of A",
+        });
+    }
+    Ok(())
 }
 
 /// The largest real part of the eigenvalues of A (construction-time only).

@@ -87,6 +87,31 @@ pub enum Error {
     /// A check that needs the quadratic form V_L = (x - x*)^T P (x - x*) was given a learned V_L.
     #[error("this needs a quadratic Lyapunov function, the certificate has a learned one")]
     NotQuadratic,
+    /// A slice has the wrong length.
+    #[error("{what} has length {found}, expected {expected}")]
+    LengthMismatch {
+        /// The slice.
+        what: &'static str,
+        /// The length needed.
+        expected: usize,
+        /// The length given.
+        found: usize,
+    },
+    /// The GMM priors of an LPV-DS do not sum to 1.
+    #[error("GMM priors must sum to 1, they sum to {sum}")]
+    PriorsNotNormalised {
+        /// Their sum.
+        sum: f64,
+    },
+    /// The Lyapunov equation's solution P overflows or is not positive definite although A is
+    /// Hurwitz: A is too far from normal (or too close to unstable) for a certificate in f64.
+    #[error("the Lyapunov equation A^T P + P A = -Q has no usable solution in f64 (A is Hurwitz, max real part {max_real_part}, but P {defect})")]
+    IllConditionedLyapunov {
+        /// The largest real part of A's eigenvalues (negative).
+        max_real_part: f64,
+        /// What is wrong with P.
+        defect: &'static str,
+    },
     /// The Lyapunov equation A^T P + P A = -Q has no unique solution.
     #[error("the Lyapunov equation A^T P + P A = -Q is singular for this A")]
     SingularLyapunovEquation,

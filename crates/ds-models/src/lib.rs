@@ -46,8 +46,13 @@ pub use neural::{StableNode, StableNodeParameters};
 pub use spiral::{SpiralDs, SpiralSettings};
 
 use nalgebra::{SMatrix, SVector};
+use std::ops::ControlFlow;
 
 /// An autonomous, stable DS x_dot = f(x) (paper, Sec. "Dynamical Systems", Assumptions 1-2).
+///
+/// Non-finite values (docs/math.md, "Non-finite values"): f and J_f are NaN at a non-finite state
+/// and where they cannot be computed (e.g. a Neural ODE beyond about 1e150, where its V_L
+/// overflows); every consumer in the workspace turns that into a typed error.
 pub trait DynamicalSystem<const N: usize>: Send + Sync {
     /// f(x), the commanded velocity (state units per second).
     fn velocity(&self, x: &SVector<f64, N>) -> SVector<f64, N>;
@@ -64,23 +69,53 @@ pub trait DynamicalSystem<const N: usize>: Send + Sync {
     }
 }
 
+/// Bounds on a closed-form flow from a state over a time window [0, w] (see [`Flow::window`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FlowWindow {
+    /// Upper bound of ||phi_s(y) - y|| for 0 <= s <= w (state length unit).
+    pub radius: f64,
+    /// Upper bound of ||d/ds phi_s(y)|| = ||f(phi_s(y))|| there (state units / s).
+    pub speed: f64,
+    /// Upper bound of ||d^2/ds^2 phi_s(y)|| = ||J_f f|| there (state units / s^2).
+    pub acceleration: f64,
+}
+
 /// A DS whose flow phi_tau(x) is known in closed form (paper, Sec. "Analytical DS").
 pub trait Flow<const N: usize>: DynamicalSystem<N> {
     /// phi_tau(x): the state reached from x after `tau` seconds (tau >= 0).
     fn flow(&self, x: &SVector<f64, N>, tau: f64) -> SVector<f64, N>;
     /// S(tau) = d phi_tau(x) / dx, the sensitivity of the flow to its initial state.
     fn sensitivity(&self, x: &SVector<f64, N>, tau: f64) -> SMatrix<f64, N, N>;
-    /// Calls `visit(k, phi_{k step}(x))` for k = 0..count, in order. The default calls
-    /// [`Flow::flow`] per sample; linear flows override it with a one-matrix recurrence.
+    /// phi_tau(x) and S(tau) together; linear flows override it to build e^{A tau} once.
+    fn flow_and_sensitivity(
+        &self,
+        x: &SVector<f64, N>,
+        tau: f64,
+    ) -> (SVector<f64, N>, SMatrix<f64, N, N>) {
+        (self.flow(x, tau), self.sensitivity(x, tau))
+    }
+    /// Bounds on the motion of the flow from `y` over the window 0 <= s <= `width`, which the
+    /// minimum search of a closed-form value function uses to prove that no minimum of h along
+    /// the rollout lies between two of its samples (docs/math.md, "Minimum search"). The bounds
+    /// must hold; loose is sound, tight is fast.
+    fn window(&self, y: &SVector<f64, N>, width: f64) -> FlowWindow;
+    /// A time (s) over which the flow turns and stretches by a bounded factor, 1 / ||J_f|| for a
+    /// linear DS; the minimum search starts from intervals no longer than this.
+    fn time_scale(&self) -> f64;
+    /// Calls `visit(k, phi_{k step}(x))` for k = 0..count, in order, until it breaks. The
+    /// default calls [`Flow::flow`] per sample; linear flows override it with a one-matrix
+    /// recurrence.
     fn sample_flow(
         &self,
         x: &SVector<f64, N>,
         step: f64,
         count: usize,
-        visit: &mut dyn FnMut(usize, &SVector<f64, N>),
+        visit: &mut dyn FnMut(usize, &SVector<f64, N>) -> ControlFlow<()>,
     ) {
         for k in 0..count {
-            visit(k, &self.flow(x, k as f64 * step));
+            if visit(k, &self.flow(x, k as f64 * step)).is_break() {
+                return;
+            }
         }
     }
 }
@@ -110,14 +145,47 @@ impl<const N: usize, T: Flow<N> + ?Sized> Flow<N> for &T {
     fn sensitivity(&self, x: &SVector<f64, N>, tau: f64) -> SMatrix<f64, N, N> {
         (**self).sensitivity(x, tau)
     }
+    fn flow_and_sensitivity(
+        &self,
+        x: &SVector<f64, N>,
+        tau: f64,
+    ) -> (SVector<f64, N>, SMatrix<f64, N, N>) {
+        (**self).flow_and_sensitivity(x, tau)
+    }
+    fn window(&self, y: &SVector<f64, N>, width: f64) -> FlowWindow {
+        (**self).window(y, width)
+    }
+    fn time_scale(&self) -> f64 {
+        (**self).time_scale()
+    }
     fn sample_flow(
         &self,
         x: &SVector<f64, N>,
         step: f64,
         count: usize,
-        visit: &mut dyn FnMut(usize, &SVector<f64, N>),
+        visit: &mut dyn FnMut(usize, &SVector<f64, N>) -> ControlFlow<()>,
     ) {
         (**self).sample_flow(x, step, count, visit)
+    }
+}
+
+/// Whether every entry of a fixed-size vector or matrix is finite. Cheap enough for every tick:
+/// it runs over the contiguous slice (nalgebra's strided matrix iterator is several times slower
+/// on this path).
+#[inline]
+pub fn all_finite<const R: usize, const C: usize>(m: &SMatrix<f64, R, C>) -> bool {
+    m.as_slice().iter().all(|v| v.is_finite())
+}
+
+/// An upper bound of e^x for x >= 0, cheap where the window bounds need it most (small x):
+/// e^x <= 1 + x + x^2 for 0 <= x <= 3/2 (e^x - 1 - x = x^2 (1/2 + x/6 + ...) <= x^2 there), e^x
+/// itself beyond.
+#[inline]
+pub(crate) fn exp_upper_bound(x: f64) -> f64 {
+    if x <= 1.5 {
+        1.0 + x + x * x
+    } else {
+        x.exp()
     }
 }
 
@@ -138,7 +206,7 @@ pub(crate) fn check_finite_matrix<const R: usize, const C: usize>(
     what: &'static str,
     m: &SMatrix<f64, R, C>,
 ) -> Result<(), Error> {
-    if m.iter().all(|v| v.is_finite()) {
+    if all_finite(m) {
         Ok(())
     } else {
         Err(Error::NotFinite { what })

@@ -68,17 +68,12 @@ impl<const N: usize> LpvDs<N> {
             });
         }
         check_finite_matrix("attractor", &parameters.attractor)?;
+        for &p in &parameters.priors {
+            crate::check_positive(&[("GMM prior", p)])?;
+        }
         let total: f64 = parameters.priors.iter().sum();
-        if parameters
-            .priors
-            .iter()
-            .any(|p| !p.is_finite() || *p <= 0.0)
-            || (total - 1.0).abs() > 1e-6
-        {
-            return Err(Error::NotPositive {
-                what: "GMM priors (each > 0, summing to 1)",
-                value: total,
-            });
+        if (total - 1.0).abs() > 1e-6 {
+            return Err(Error::PriorsNotNormalised { sum: total });
         }
         let mut components = Vec::with_capacity(k);
         for i in 0..k {
@@ -151,12 +146,35 @@ impl<const N: usize> LpvDs<N> {
         self.components
             .iter()
             .map(|c| c.log_weight - 0.5 * (x - c.mean).dot(&(c.precision * (x - c.mean))))
-            .fold(f64::NEG_INFINITY, f64::max)
+            .fold(
+                f64::NEG_INFINITY,
+                |m, l| if l.is_nan() { l } else { m.max(l) },
+            )
     }
 
-    /// gamma_k(x) for every component, written into `out` (length K).
-    pub fn posteriors(&self, x: &SVector<f64, N>, out: &mut [f64]) {
+    /// gamma_k(x) for every component, written into `out`, which must have length K
+    /// ([`Error::LengthMismatch`] otherwise). Far from every component, where each Gaussian
+    /// underflows, the posterior is the limit: all weight on the dominant component. A
+    /// non-finite x gives NaN posteriors.
+    pub fn posteriors(&self, x: &SVector<f64, N>, out: &mut [f64]) -> Result<(), Error> {
+        if out.len() != self.components.len() {
+            return Err(Error::LengthMismatch {
+                what: "posterior output slice",
+                expected: self.components.len(),
+                found: out.len(),
+            });
+        }
         let max = self.log_terms_max(x);
+        if !max.is_finite() {
+            let dominant = self.dominant(x);
+            for (k, o) in out.iter_mut().enumerate() {
+                *o = match dominant {
+                    Some(d) => f64::from(u8::from(d == k)),
+                    None => f64::NAN,
+                };
+            }
+            return Ok(());
+        }
         let mut sum = 0.0;
         for (o, c) in out.iter_mut().zip(&self.components) {
             *o = (c.log_weight - 0.5 * (x - c.mean).dot(&(c.precision * (x - c.mean))) - max).exp();
@@ -164,6 +182,52 @@ impl<const N: usize> LpvDs<N> {
         }
         for o in out.iter_mut() {
             *o /= sum;
+        }
+        Ok(())
+    }
+
+    /// The component that carries all the posterior weight in the limit far from the data, used
+    /// where every log-term ln(pi_k N_k(x)) overflows to -inf (e.g. at ||x|| ~ 1e155): the smallest
+    /// Mahalanobis form (x - mu_k)^T Sigma_k^-1 (x - mu_k), compared after scaling x and the means
+    /// by a common factor so that nothing overflows (ties: the larger log-weight). `None` for a
+    /// non-finite x.
+    fn dominant(&self, x: &SVector<f64, N>) -> Option<usize> {
+        if !x.iter().all(|v| v.is_finite()) {
+            return None;
+        }
+        let scale = self
+            .components
+            .iter()
+            .map(|c| c.mean.amax())
+            .fold(x.amax(), f64::max)
+            .max(f64::MIN_POSITIVE);
+        let mut best: Option<(usize, f64, f64)> = None;
+        for (k, c) in self.components.iter().enumerate() {
+            let d = x / scale - c.mean / scale;
+            let form = d.dot(&(c.precision * d));
+            let better = match best {
+                None => true,
+                Some((_, f, w)) => form < f || (form == f && c.log_weight > w),
+            };
+            if better {
+                best = Some((k, form, c.log_weight));
+            }
+        }
+        best.map(|(k, _, _)| k)
+    }
+
+    /// f and J_f where every Gaussian underflows: the dominant component alone (its posterior
+    /// is 1 and locally constant), or NaN for a non-finite x.
+    fn far_field(&self, x: &SVector<f64, N>) -> (SVector<f64, N>, SMatrix<f64, N, N>) {
+        match self.dominant(x) {
+            Some(k) => {
+                let a = self.components[k].matrix;
+                (a * (x - self.parameters.attractor), a)
+            }
+            None => (
+                SVector::from_element(f64::NAN),
+                SMatrix::from_element(f64::NAN),
+            ),
         }
     }
 }
@@ -178,6 +242,9 @@ impl<const N: usize> DynamicalSystem<N> for LpvDs<N> {
         let mut sum = 0.0;
         if k > STACK_COMPONENTS {
             let max = self.log_terms_max(x);
+            if !max.is_finite() {
+                return self.far_field(x).0;
+            }
             for c in &self.components {
                 let d = x - c.mean;
                 let w = (c.log_weight - 0.5 * d.dot(&(c.precision * d)) - max).exp();
@@ -192,6 +259,9 @@ impl<const N: usize> DynamicalSystem<N> for LpvDs<N> {
             let d = x - c.mean;
             log[i] = c.log_weight - 0.5 * d.dot(&(c.precision * d));
             max = max.max(log[i]);
+        }
+        if !max.is_finite() {
+            return self.far_field(x).0;
         }
         for (i, c) in self.components.iter().enumerate() {
             let d = log[i] - max;
@@ -209,6 +279,9 @@ impl<const N: usize> DynamicalSystem<N> for LpvDs<N> {
     fn jacobian(&self, x: &SVector<f64, N>) -> SMatrix<f64, N, N> {
         let e = x - self.parameters.attractor;
         let max = self.log_terms_max(x);
+        if !max.is_finite() {
+            return self.far_field(x).1;
+        }
         let mut sum = 0.0;
         let mut mean_g = SVector::<f64, N>::zeros();
         for c in &self.components {
@@ -252,6 +325,9 @@ impl<const N: usize> DynamicalSystem<N> for LpvDs<N> {
             grad[i] = -(c.precision * d);
             log[i] = c.log_weight + 0.5 * d.dot(&grad[i]);
             max = max.max(log[i]);
+        }
+        if !max.is_finite() {
+            return self.far_field(x);
         }
         let mut sum = 0.0;
         let mut mean_g = SVector::<f64, N>::zeros();

@@ -1,14 +1,15 @@
 //! The spiral DS of the paper's Sec. "Spiral DS".
 
-use crate::{check_finite_matrix, DynamicalSystem, Error, Flow, StabilityCertificate};
+use crate::{check_finite_matrix, DynamicalSystem, Error, Flow, FlowWindow, StabilityCertificate};
 use nalgebra::{Matrix2, SMatrix, SVector, Vector2};
+use std::ops::ControlFlow;
 
 /// Settings of [`SpiralDs`].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SpiralSettings {
     /// sigma > 0: radial decay rate (1/s).
     pub decay_rate: f64,
-    /// omega: angular rate (rad/s); omega > 0 turns clockwise (MATH-NOTES, "Conventions").
+    /// omega: angular rate (rad/s); omega > 0 turns clockwise (docs/math.md, "Conventions").
     pub angular_rate: f64,
     /// x*: the attractor.
     pub attractor: Vector2<f64>,
@@ -21,6 +22,8 @@ pub struct SpiralSettings {
 pub struct SpiralDs {
     settings: SpiralSettings,
     a: Matrix2<f64>,
+    /// ||A||_2 = sqrt(sigma^2 + omega^2).
+    norm: f64,
     certificate: StabilityCertificate<2>,
 }
 
@@ -46,6 +49,7 @@ impl SpiralDs {
         Ok(Self {
             settings,
             a,
+            norm: s.hypot(w),
             certificate,
         })
     }
@@ -95,17 +99,49 @@ impl Flow<2> for SpiralDs {
     fn sensitivity(&self, _x: &SVector<f64, 2>, tau: f64) -> SMatrix<f64, 2, 2> {
         self.propagator(tau)
     }
+    #[inline]
+    fn flow_and_sensitivity(
+        &self,
+        x: &SVector<f64, 2>,
+        tau: f64,
+    ) -> (SVector<f64, 2>, SMatrix<f64, 2, 2>) {
+        let propagator = self.propagator(tau);
+        (
+            self.settings.attractor + propagator * (x - self.settings.attractor),
+            propagator,
+        )
+    }
+    /// A is normal with ||A||_2 = a = sqrt(sigma^2 + omega^2) and ||e^{A s}|| = e^{-sigma s} <= 1
+    /// for s >= 0: over [0, w] the speed is at most a ||y - x*||, the acceleration a times that,
+    /// and the distance travelled w times the speed.
+    #[inline]
+    fn window(&self, y: &SVector<f64, 2>, width: f64) -> FlowWindow {
+        let speed = self.norm * (y - self.settings.attractor).norm();
+        FlowWindow {
+            radius: width * speed,
+            speed,
+            acceleration: self.norm * speed,
+        }
+    }
+    /// 1.5 / ||A||: the spiral's window bounds do not grow with the window (||e^{A s}|| <= 1), so
+    /// its minimum search can start from longer intervals than a general linear flow's
+    /// 1 / ||A|| (measured fastest on the benchmark of docs/benchmarks.md).
+    fn time_scale(&self) -> f64 {
+        1.5 / self.norm
+    }
     fn sample_flow(
         &self,
         x: &SVector<f64, 2>,
         step: f64,
         count: usize,
-        visit: &mut dyn FnMut(usize, &SVector<f64, 2>),
+        visit: &mut dyn FnMut(usize, &SVector<f64, 2>) -> ControlFlow<()>,
     ) {
         let propagator = self.propagator(step);
         let mut e = x - self.settings.attractor;
         for k in 0..count {
-            visit(k, &(self.settings.attractor + e));
+            if visit(k, &(self.settings.attractor + e)).is_break() {
+                return;
+            }
             e = propagator * e;
         }
     }

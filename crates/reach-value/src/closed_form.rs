@@ -1,13 +1,25 @@
 //! V for a DS with a closed-form flow (paper, Sec. "Analytical DS").
 
 use crate::scan::{bracketed_root, Candidate, Tracker};
+use crate::search::{certify, Path, Probe, Search};
 use crate::{
-    check_minimiser_tolerances, check_state, validate_common, BoundHorizon, Error, Horizon,
-    HorizonCap, MinimiserKind, ValueFunction, ValueSample,
+    check_horizon, check_limit, check_search, check_state, validate_common, BoundHorizon, Error,
+    Horizon, HorizonCap, MinimiserKind, ValueFunction, ValueSample,
 };
-use ds_models::Flow;
-use geometry::SafetyFunction;
+use ds_models::{all_finite, Flow};
+use geometry::{SafetyFunction, SafetyValue};
 use nalgebra::{SMatrix, SVector};
+use std::ops::ControlFlow;
+
+/// The most initial intervals of [`ClosedFormValue`]'s search (`grid_intervals`, and the count
+/// it derives from the flow's time scale, are capped here).
+pub const MAX_GRID_INTERVALS: usize = 1 << 20;
+
+/// The early stop (with the h_eta cap) is checked at every this many grid points.
+const STOP_CHECK: usize = 4;
+
+/// The largest refinement budget accepted (`max_refinements`).
+pub const MAX_REFINEMENTS: usize = 1 << 24;
 
 /// Settings of [`ClosedFormValue`].
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -16,13 +28,20 @@ pub struct ClosedFormSettings {
     pub horizon: Horizon,
     /// Whether V is capped at h_eta.
     pub cap: HorizonCap,
-    /// Number of intervals of the uniform tau grid on [0, T(x)] on which sign changes of
-    /// d/dtau h(phi_tau x) are looked for (each bracket is then refined).
+    /// The fewest intervals of the initial tau grid on [0, T(x)] (at most
+    /// [`MAX_GRID_INTERVALS`]); the search uses more where the horizon spans many of the flow's
+    /// time scales (`Flow::time_scale`), and refines further where it must.
     pub grid_intervals: usize,
     /// Absolute tolerance on the minimiser time tau* (seconds).
     pub time_tolerance: f64,
     /// Two local minima whose values differ by at most this are a tie (length unit).
     pub tie_tolerance: f64,
+    /// The search guarantee (length unit): no tau in [0, T(x)] has h(phi_tau x) below V by more
+    /// than this (docs/math.md, "Minimum search").
+    pub value_tolerance: f64,
+    /// Probes the search may add to the initial grid per evaluation (at most
+    /// [`MAX_REFINEMENTS`]); past it, V is a certified lower bound ([`MinimiserKind::Bound`]).
+    pub max_refinements: usize,
 }
 
 impl Default for ClosedFormSettings {
@@ -30,9 +49,11 @@ impl Default for ClosedFormSettings {
         Self {
             horizon: Horizon::default(),
             cap: HorizonCap::default(),
-            grid_intervals: 64,
+            grid_intervals: 16,
             time_tolerance: 1e-12,
             tie_tolerance: 1e-9,
+            value_tolerance: 1e-7,
+            max_refinements: 10_000,
         }
     }
 }
@@ -40,11 +61,15 @@ impl Default for ClosedFormSettings {
 /// V(x) = min over tau in [0, T(x)] of h(phi_tau(x)) (Eq. truncated-value; capped at h_eta by
 /// default) for a DS whose flow is known in closed form (linear, spiral).
 ///
-/// The minimiser is found without sampling error: d/dtau h(phi_tau x) = grad h . f is evaluated on a
-/// uniform grid, every sign change from - to + brackets a local minimum, which is refined by
-/// Brent's root finder on that derivative to `time_tolerance` (so a sharp minimum between grid
-/// points, e.g. a path through the centre of a ball, is not missed). tau = 0 and tau = T are
-/// candidates when h increases at 0 or decreases at T.
+/// The minimum search is certified (docs/math.md, "Minimum search"): V is a value of h attained
+/// on the rollout (to the rounding of h and the flow), and no tau in [0, T(x)] has
+/// h(phi_tau x) < V - `value_tolerance`; while V >= 0 no part of the window is left uncertified,
+/// so a state is never reported safe whose rollout enters the obstacle. The rate
+/// d/dtau h(phi_tau x) = grad h . f is probed on a grid of intervals no longer than the flow's time
+/// scale; every sign change from - to + brackets a local minimum, refined by Brent's root finder
+/// to `time_tolerance`; every other interval is certified by a lower bound of h over it (the
+/// flow's window bounds and the safety function's smoothness, or its bound over a ball) or
+/// bisected. tau = 0 and tau = T are candidates when h increases at 0 or decreases at T.
 #[derive(Clone, Debug)]
 pub struct ClosedFormValue<D, S> {
     ds: D,
@@ -66,13 +91,25 @@ impl<D, S> ClosedFormValue<D, S> {
         D: Flow<N>,
         S: SafetyFunction<N>,
     {
-        if settings.grid_intervals == 0 {
+        check_limit(
+            "grid_intervals",
+            settings.grid_intervals,
+            1,
+            MAX_GRID_INTERVALS,
+        )?;
+        check_search(
+            settings.max_refinements,
+            settings.time_tolerance,
+            settings.tie_tolerance,
+            settings.value_tolerance,
+        )?;
+        let scale = ds.time_scale();
+        if !(scale.is_finite() && scale > 0.0) {
             return Err(Error::NotPositive {
-                what: "grid_intervals",
-                value: 0.0,
+                what: "flow time scale",
+                value: scale,
             });
         }
-        check_minimiser_tolerances(settings.time_tolerance, settings.tie_tolerance)?;
         let (bound, cap) = validate_common(&ds, &safety, &settings.horizon, settings.cap)?;
         Ok(Self {
             ds,
@@ -104,67 +141,255 @@ impl<D, S> ClosedFormValue<D, S> {
     }
 }
 
+/// The rollout of a closed-form flow from x, as the minimum search sees it.
+struct FlowPath<'a, D, S, const N: usize> {
+    ds: &'a D,
+    safety: &'a S,
+    x: &'a SVector<f64, N>,
+    tracker: &'a mut Tracker<N>,
+    time_tolerance: f64,
+    /// The start (time, state) of the grid interval being refined: states inside it are
+    /// computed from there, over a short time (for a spiral, a small rotation angle, which libm
+    /// evaluates far faster than the angle from tau = 0).
+    base: (f64, SVector<f64, N>),
+}
+
+impl<D: Flow<N>, S: SafetyFunction<N>, const N: usize> FlowPath<'_, D, S, N> {
+    /// phi_t(x), from the current grid interval's start.
+    #[inline]
+    fn state(&self, t: f64) -> SVector<f64, N> {
+        self.ds.flow(&self.base.1, t - self.base.0)
+    }
+
+    /// The probe at time t where phi_t(x) = y is already known.
+    fn probe_at(&self, t: f64, y: &SVector<f64, N>) -> Result<Probe<N>, Error> {
+        let s = self.safety.evaluate(y);
+        let f = self.ds.velocity(y);
+        let d = s.gradient.dot(&f);
+        if !(s.value.is_finite() && d.is_finite()) {
+            return Err(non_finite(&s.value, &s.gradient, &f));
+        }
+        Ok(Probe {
+            t,
+            g: s.value,
+            d,
+            y: *y,
+            minimiser: false,
+        })
+    }
+
+    fn offer(&mut self, t: f64, y: &SVector<f64, N>, kind: MinimiserKind) -> Result<(), Error> {
+        let sensitivity = if t == 0.0 {
+            SMatrix::identity()
+        } else {
+            self.ds.sensitivity(self.x, t)
+        };
+        let s = self.safety.evaluate(y);
+        self.offer_with(t, &s, self.ds.velocity(y), sensitivity, kind)
+    }
+
+    fn offer_with(
+        &mut self,
+        t: f64,
+        s: &SafetyValue<N>,
+        velocity: SVector<f64, N>,
+        sensitivity: SMatrix<f64, N, N>,
+        kind: MinimiserKind,
+    ) -> Result<(), Error> {
+        let candidate = Candidate {
+            time: t,
+            value: s.value,
+            grad_h: s.gradient,
+            velocity,
+            sensitivity,
+            kind,
+        };
+        candidate.check()?;
+        self.tracker.offer(candidate);
+        Ok(())
+    }
+}
+
+/// Which input of a probe is not finite.
+pub(crate) fn non_finite<const N: usize>(
+    h: &f64,
+    grad_h: &SVector<f64, N>,
+    f: &SVector<f64, N>,
+) -> Error {
+    let what = if !h.is_finite() || !all_finite(grad_h) {
+        "safety function h or grad h along the rollout"
+    } else if !all_finite(f) {
+        "velocity f along the rollout"
+    } else {
+        "rate of h along the rollout (grad h . f overflows)"
+    };
+    Error::NotFinite { what }
+}
+
+impl<D: Flow<N>, S: SafetyFunction<N>, const N: usize> Path<N> for FlowPath<'_, D, S, N> {
+    fn probe(&mut self, t: f64) -> Result<Probe<N>, Error> {
+        let y = self.state(t);
+        self.probe_at(t, &y)
+    }
+
+    /// A window of half-width b - a around phi_a covers [a, b]; with y = phi_t and
+    /// z = phi_s in it, h(z) >= h(y) + g . (z - y) - c/2 ||z - y||^2 and
+    /// ||z - y - f(y)(s - t)|| <= A (s - t)^2 / 2 give the bend G A + c F^2.
+    fn bend(&self, a: &Probe<N>, b: &Probe<N>) -> (f64, f64) {
+        let window = self.ds.window(&a.y, b.t - a.t);
+        let bend = match self.safety.curvature_on_ball(&a.y, window.radius) {
+            Some(c) => c.gradient * window.acceleration + c.concavity * window.speed * window.speed,
+            None => f64::INFINITY,
+        };
+        (bend, window.radius)
+    }
+
+    fn ball_bound(&self, a: &Probe<N>, radius: f64) -> f64 {
+        self.safety.lower_bound_on_ball(&a.y, radius)
+    }
+
+    /// Brent's iterates keep what they computed, so that the minimiser's state, sensitivity, h
+    /// and f are not computed again.
+    fn locate(&mut self, a: &Probe<N>, b: &Probe<N>) -> Result<Probe<N>, Error> {
+        let (ds, safety) = (self.ds, self.safety);
+        let mut last = None;
+        let t = bracketed_root(
+            |t| {
+                let y = self.state(t);
+                let s = safety.evaluate(&y);
+                let f = ds.velocity(&y);
+                last = Some((t, y, s, f));
+                s.gradient.dot(&f)
+            },
+            a.t,
+            b.t,
+            a.d,
+            b.d,
+            self.time_tolerance,
+        );
+        let (y, s, f) = match last {
+            Some((at, y, s, f)) if at == t => (y, s, f),
+            _ => {
+                let y = self.state(t);
+                (y, safety.evaluate(&y), ds.velocity(&y))
+            }
+        };
+        let sensitivity = ds.sensitivity(self.x, t);
+        let d = s.gradient.dot(&f);
+        if !(s.value.is_finite() && d.is_finite()) {
+            return Err(non_finite(&s.value, &s.gradient, &f));
+        }
+        self.offer_with(t, &s, f, sensitivity, MinimiserKind::Interior)?;
+        Ok(Probe {
+            t,
+            g: s.value,
+            d,
+            y,
+            minimiser: true,
+        })
+    }
+}
+
 impl<const N: usize, D: Flow<N>, S: SafetyFunction<N>> ValueFunction<N> for ClosedFormValue<D, S> {
     fn evaluate(&self, x: &SVector<f64, N>) -> Result<ValueSample<N>, Error> {
         check_state(x)?;
-        let (ds, safety) = (&self.ds, &self.safety);
-        let horizon = self.bound.time(ds.certificate(), x);
+        let settings = &self.settings;
+        let horizon = self.bound.time(self.ds.certificate(), x);
+        check_horizon(&horizon)?;
         let t_end = horizon.time;
-        let mut tracker = Tracker::new(self.settings.tie_tolerance);
-        let candidate = |time: f64, y: &SVector<f64, N>, kind: MinimiserKind| {
-            let s = safety.evaluate(y);
-            Candidate {
-                time,
-                value: s.value,
-                grad_h: s.gradient,
-                velocity: ds.velocity(y),
-                sensitivity: if time == 0.0 {
-                    SMatrix::identity()
-                } else {
-                    ds.sensitivity(x, time)
-                },
-                kind,
-            }
+        let mut tracker = Tracker::new(settings.tie_tolerance);
+        let mut path = FlowPath {
+            ds: &self.ds,
+            safety: &self.safety,
+            x,
+            tracker: &mut tracker,
+            time_tolerance: settings.time_tolerance,
+            base: (0.0, *x),
         };
-        let rate = |y: &SVector<f64, N>| safety.evaluate(y).gradient.dot(&ds.velocity(y));
-
-        if t_end == 0.0 {
-            tracker.offer(candidate(0.0, x, MinimiserKind::Start));
-            return Ok(tracker.finish(&horizon, self.cap));
+        let mut search = Search::new(
+            self.cap,
+            settings.value_tolerance,
+            settings.tie_tolerance,
+            settings.max_refinements,
+        );
+        let start = path.probe_at(0.0, x)?;
+        search.attained(start.g);
+        if start.d >= 0.0 || t_end == 0.0 {
+            path.offer(0.0, x, MinimiserKind::Start)?;
         }
-        let n = self.settings.grid_intervals;
-        let dt = t_end / n as f64;
-        let mut previous = 0.0;
-        ds.sample_flow(x, dt, n + 1, &mut |k, y| {
-            let d = rate(y);
-            if k == 0 {
-                if d >= 0.0 {
-                    tracker.offer(candidate(0.0, x, MinimiserKind::Start));
+        if t_end > 0.0 {
+            // Intervals no longer than the flow's time scale, so that the window bounds stay
+            // tight (docs/math.md, "Minimum search").
+            let by_scale = (t_end / self.ds.time_scale()).ceil();
+            let n = if by_scale < MAX_GRID_INTERVALS as f64 {
+                (by_scale as usize).max(settings.grid_intervals)
+            } else {
+                MAX_GRID_INTERVALS
+            };
+            let dt = t_end / n as f64;
+            // With the h_eta cap the scan stops early, exactly (as the rollout does): from a
+            // state y the rollout stays in {V_L <= V_L(y)}, inside the ball of radius
+            // sqrt(V_L(y) / c1) around x*, where h >= lower_bound_on_ball(x*, r); once that is at
+            // least the cap, or above the best value attained by more than the tie tolerance,
+            // nothing later matters (docs/math.md, "The h_eta cap"). Checked every few points.
+            let certificate = self.ds.certificate();
+            let eta = settings.horizon.eta;
+            let cap = self.cap;
+            let stop_early = settings.cap == HorizonCap::EtaBall;
+            let tie = settings.tie_tolerance;
+            let beyond = |y: &SVector<f64, N>, best: f64| {
+                let r = (certificate.lyapunov(y).max(0.0) / certificate.c1()).sqrt();
+                let floor = if r <= eta {
+                    cap
+                } else {
+                    self.safety.lower_bound_on_ball(self.ds.attractor(), r)
+                };
+                floor >= cap || floor > best + tie
+            };
+            // Pass 1: the smallest h on the grid, an attained value, so that pass 2 certifies
+            // against (and skips brackets far above) a level close to V from the start.
+            self.ds.sample_flow(x, dt, n + 1, &mut |k, y| {
+                search.attained(self.safety.value(y));
+                if stop_early && k % STOP_CHECK == 0 && beyond(y, search.best) {
+                    return ControlFlow::Break(());
                 }
-            } else if previous < 0.0 && d >= 0.0 {
-                let (a, b) = (
-                    (k - 1) as f64 * dt,
-                    if k == n { t_end } else { k as f64 * dt },
-                );
-                let t = bracketed_root(
-                    |t| rate(&ds.flow(x, t)),
-                    a,
-                    b,
-                    previous,
-                    d,
-                    self.settings.time_tolerance,
-                );
-                tracker.offer(candidate(t, &ds.flow(x, t), MinimiserKind::Interior));
+                ControlFlow::Continue(())
+            });
+            let mut previous = start;
+            let mut fault = None;
+            let mut stopped = false;
+            self.ds.sample_flow(x, dt, n + 1, &mut |k, y| {
+                if k == 0 {
+                    return ControlFlow::Continue(());
+                }
+                let t = if k == n { t_end } else { k as f64 * dt };
+                let probe = match path.probe_at(t, y) {
+                    Ok(p) => p,
+                    Err(e) => {
+                        fault = Some(e);
+                        return ControlFlow::Break(());
+                    }
+                };
+                search.attained(probe.g);
+                path.base = (previous.t, previous.y);
+                if let Err(e) = certify(&mut path, &mut search, previous, probe) {
+                    fault = Some(e);
+                    return ControlFlow::Break(());
+                }
+                previous = probe;
+                if stop_early && k % STOP_CHECK == 0 && beyond(y, search.best) {
+                    stopped = true;
+                    return ControlFlow::Break(());
+                }
+                ControlFlow::Continue(())
+            });
+            if let Some(e) = fault {
+                return Err(e);
             }
-            if k == n && d < 0.0 {
-                tracker.offer(candidate(
-                    t_end,
-                    &ds.flow(x, t_end),
-                    MinimiserKind::HorizonEnd,
-                ));
+            if previous.d < 0.0 && !stopped {
+                path.offer(t_end, &previous.y, MinimiserKind::HorizonEnd)?;
             }
-            previous = d;
-        });
-        Ok(tracker.finish(&horizon, self.cap))
+        }
+        tracker.finish(&horizon, self.cap, &search)
     }
 }

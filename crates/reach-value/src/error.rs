@@ -18,6 +18,18 @@ pub enum Error {
         /// The value given.
         value: f64,
     },
+    /// A count setting lies outside its documented range.
+    #[error("setting {what} = {value} is outside its range [{min}, {max}]")]
+    OutOfRange {
+        /// The setting.
+        what: &'static str,
+        /// The value given.
+        value: usize,
+        /// The smallest accepted.
+        min: usize,
+        /// The largest accepted.
+        max: usize,
+    },
     /// Assumption 3 fails: the obstacle reaches into the eta-ball around the attractor.
     #[error("attractor is not clear of the obstacles: min h over the eta-ball is at most {clearance} (must be > 0)")]
     AttractorNotClear {
@@ -27,6 +39,10 @@ pub enum Error {
     /// The paper's horizon rule (Eq. tfin) needs the quadratic bound c2, which a learned V_L lacks.
     #[error("the paper's horizon rule needs a quadratic Lyapunov function; use the Lyapunov-level rule with a learned V_L")]
     HorizonNeedsQuadratic,
+    /// The minimum search produced no candidate minimiser (an internal invariant failed; the
+    /// state is not certified).
+    #[error("the minimum search found no minimiser of h along the rollout (internal error: please report)")]
+    NoMinimiser,
     /// The adaptive integrator could not reach the horizon.
     #[error("rollout integration failed at t = {time} s: {reason}")]
     IntegrationFailed {

@@ -7,7 +7,7 @@ use nalgebra::SVector;
 /// Which formula gives T(x).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub enum HorizonRule {
-    /// The time-consistent Lyapunov-level horizon of MATH-NOTES ("Horizon"):
+    /// The time-consistent Lyapunov-level horizon (docs/math.md, "Horizon"):
     /// T(x) = max(0, (1/alpha_L) ln(V_L(x) / l)) with l = c1 eta^2 for a quadratic V_L and
     /// l = min of V_L on the eta-sphere for a learned one (issue "Neural ODE"; see
     /// `StabilityCertificate::terminal_level`). It equals Eq. (tfin) when P = I, is never
@@ -21,7 +21,7 @@ pub enum HorizonRule {
     PaperTfin,
 }
 
-/// Whether V is capped at h_eta (MATH-NOTES, "Horizon").
+/// Whether V is capped at h_eta (docs/math.md, "The h_eta cap").
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub enum HorizonCap {
     /// V(x) = min(min over [0, T(x)] of h(phi_tau x), h_eta) with h_eta the safety function's lower
@@ -81,7 +81,7 @@ impl Horizon {
     }
 
     /// Binds the horizon to a certificate: computes, once, what T(x) needs that does not depend
-    /// on x (the terminal level l of MATH-NOTES "Horizon"; for a learned V_L the minimum of V_L on
+    /// on x (the terminal level l, docs/math.md "Horizon" and "Terminal level of a learned V_L"; for a learned V_L the minimum of V_L on
     /// the eta-sphere, which may take a few milliseconds). The paper's rule needs c2 and is
     /// refused for a learned V_L with [`Error::HorizonNeedsQuadratic`].
     pub fn bind<const N: usize>(

@@ -53,6 +53,11 @@ impl<const N: usize> ValueFunction<N> for LearnedValue<N> {
     fn evaluate(&self, x: &SVector<f64, N>) -> Result<ValueSample<N>, Error> {
         check_state(x)?;
         let (value, gradient) = self.network.value_and_gradient(x);
+        if !(value.is_finite() && ds_models::all_finite(&gradient)) {
+            return Err(Error::NotFinite {
+                what: "learned value V_theta(x) or its gradient",
+            });
+        }
         Ok(ValueSample {
             value,
             gradient,

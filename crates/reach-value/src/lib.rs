@@ -6,13 +6,17 @@
 //! which the rollout stays in the eta-ball around the attractor (Assumption 2, Eq. tfin). Its
 //! super-level set {V >= 0} is the maximal forward-invariant subset of {h >= 0} (Proposition 1).
 //!
+//! The minimum over the window is found by a certified search (docs/math.md, "Minimum search"):
+//! V is attained on the rollout and no minimum deeper than the documented `value_tolerance` is
+//! missed; a search cut short by its limits reports a lower bound ([`MinimiserKind::Bound`]).
+//!
 //! This crate computes V, grad V and the minimiser tau* for
 //! - DS with a closed-form flow: [`ClosedFormValue`] (Sec. "Analytical DS");
 //! - any DS: [`RolloutValue`], adaptive Dormand-Prince 5(4) with dense output and the variational
 //!   equation dS/dt = J_f S for the gradient (Secs. "Neural ODE", "LPV-DS");
 //! - the smooth softmin over a sampled rollout of the SE(3) section: [`SoftminValue`].
 //!
-//! Following MATH-NOTES, the default horizon is the time-consistent Lyapunov-level one
+//! Following docs/math.md ("Horizon", "The h_eta cap"), the default horizon is the time-consistent Lyapunov-level one
 //! ([`HorizonRule::LyapunovLevel`]) with the h_eta cap ([`HorizonCap::EtaBall`]), so V is exactly
 //! non-decreasing along the nominal flow; the paper's Eq. (tfin) is [`HorizonRule::PaperTfin`].
 //! The gradient is exact, including the horizon-end term the paper's formula misses, with
@@ -53,16 +57,19 @@ mod learned;
 mod ode;
 mod rollout;
 mod scan;
+mod search;
 mod softmin;
 
-pub use closed_form::{ClosedFormSettings, ClosedFormValue};
+pub use closed_form::{ClosedFormSettings, ClosedFormValue, MAX_GRID_INTERVALS, MAX_REFINEMENTS};
 pub use error::Error;
 pub use horizon::{BoundHorizon, Horizon, HorizonCap, HorizonRule, HorizonTime};
 #[cfg(feature = "landscape")]
 pub use landscape::{landscape, Grid, Landscape};
 pub use learned::LearnedValue;
-pub use rollout::{RolloutSettings, RolloutValue};
-pub use softmin::{softmin, Softmin, SoftminSettings, SoftminValue};
+pub use rollout::{RolloutSettings, RolloutValue, MAX_SAMPLES_PER_STEP, MAX_STEPS};
+pub use softmin::{
+    softmin, Softmin, SoftminBracket, SoftminSettings, SoftminValue, MAX_SOFTMIN_SAMPLES,
+};
 
 use ds_models::DynamicalSystem;
 use geometry::SafetyFunction;
@@ -81,6 +88,11 @@ pub enum MinimiserKind {
     Capped,
     /// V is a regression ([`LearnedValue`]): no minimiser is known (its time is NaN).
     Learned,
+    /// The minimum search could not certify part of the window within its limits (depth or
+    /// probe budget; docs/math.md, "Minimum search"): V is a certified *lower bound* of the
+    /// rollout minimum there, not an attained value, so it errs on the unsafe side. The gradient
+    /// and time are those of the best minimiser located.
+    Bound,
 }
 
 /// The minimiser tau* of h(phi_tau(x)) over the horizon.
@@ -120,9 +132,12 @@ pub struct ValueSample<const N: usize> {
 ///   gradient across the path, rescaled to ||grad h||; exactly head-on (no across component), grad h
 ///   is replaced by f(phi_tau*) rotated +90 degrees (2-D) or a fixed perpendicular (N-D)
 ///   ([`Minimiser::head_on`] is set). Without this the gradient comes out parallel to f and a
-///   filter drives the state backwards (MATH-NOTES).
+///   filter drives the state backwards (docs/math.md, "Ties and head-on").
 pub trait ValueFunction<const N: usize>: Send + Sync {
-    /// V(x), grad V(x) and the minimiser. Fails only for a non-finite x or a failed integration.
+    /// V(x), grad V(x) and the minimiser. Fails with a typed error for a state that cannot be
+    /// certified: non-finite, so far from the attractor that V_L(x) overflows, a non-finite h,
+    /// grad h or f along the rollout, or a failed integration (docs/math.md, "Non-finite
+    /// values"); never returns a non-finite value or gradient.
     fn evaluate(&self, x: &SVector<f64, N>) -> Result<ValueSample<N>, Error>;
 }
 
@@ -132,21 +147,57 @@ impl<const N: usize, T: ValueFunction<N> + ?Sized> ValueFunction<N> for &T {
     }
 }
 
+/// T(x) and grad T(x) must be finite: V_L(x) overflows far from the attractor, and such a state
+/// cannot be certified (docs/math.md, "Non-finite values").
+pub(crate) fn check_horizon<const N: usize>(horizon: &HorizonTime<N>) -> Result<(), Error> {
+    if horizon.time.is_finite() && ds_models::all_finite(&horizon.gradient) {
+        Ok(())
+    } else {
+        Err(Error::NotFinite {
+            what: "horizon T(x) (V_L(x) overflows: the state is too far from the attractor to certify)",
+        })
+    }
+}
+
 pub(crate) fn check_state<const N: usize>(x: &SVector<f64, N>) -> Result<(), Error> {
-    if x.iter().all(|v| v.is_finite()) {
+    if ds_models::all_finite(x) {
         Ok(())
     } else {
         Err(Error::NotFinite { what: "state x" })
     }
 }
 
-/// The tolerances of the minimiser search (the closed-form and rollout values).
-pub(crate) fn check_minimiser_tolerances(
+/// A count setting must lie in [min, max] (documented on the setting; `max` bounds the work of
+/// one evaluation).
+pub(crate) fn check_limit(
+    what: &'static str,
+    value: usize,
+    min: usize,
+    max: usize,
+) -> Result<(), Error> {
+    if value < min || value > max {
+        return Err(Error::OutOfRange {
+            what,
+            value,
+            min,
+            max,
+        });
+    }
+    Ok(())
+}
+
+/// The settings every minimum search shares (docs/math.md, "Minimum search"): the probe budget
+/// (at most [`MAX_REFINEMENTS`]) and the time, tie and value tolerances (finite, positive).
+pub(crate) fn check_search(
+    max_refinements: usize,
     time_tolerance: f64,
     tie_tolerance: f64,
+    value_tolerance: f64,
 ) -> Result<(), Error> {
+    check_limit("max_refinements", max_refinements, 0, MAX_REFINEMENTS)?;
     check_tolerance("time_tolerance", time_tolerance)?;
-    check_tolerance("tie_tolerance", tie_tolerance)
+    check_tolerance("tie_tolerance", tie_tolerance)?;
+    check_tolerance("value_tolerance", value_tolerance)
 }
 
 pub(crate) fn check_tolerance(what: &'static str, value: f64) -> Result<(), Error> {

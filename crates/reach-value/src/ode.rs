@@ -49,6 +49,31 @@ impl<Y: OdeState> DenseStep<Y> {
         let inner = self.r[1].add_scaled(t1, &inner);
         self.r[0].add_scaled(theta, &inner)
     }
+
+    /// The same polynomial in the monomial basis: y(theta) = sum_k c_k theta^k, k = 0..=4
+    /// (expanding r0 + theta (r1 + (1 - theta) (r2 + theta (r3 + (1 - theta) r4)))).
+    #[cfg(test)]
+    pub fn monomial(&self) -> [Y; 5] {
+        let [r0, r1, r2, r3, r4] = &self.r;
+        [
+            *r0,
+            r1.add_scaled(1.0, r2),
+            r3.add_scaled(1.0, r4).add_scaled(-1.0, r2),
+            r3.add_scaled(2.0, r4).scale(-1.0),
+            *r4,
+        ]
+    }
+
+    /// The monomial coefficients of one part of the state (e.g. x without the sensitivity),
+    /// `part` linear.
+    #[inline]
+    pub fn monomial_of<const M: usize>(
+        &self,
+        part: impl Fn(&Y) -> nalgebra::SVector<f64, M>,
+    ) -> [nalgebra::SVector<f64, M>; 5] {
+        let [r0, r1, r2, r3, r4] = self.r.each_ref().map(part);
+        [r0, r1 + r2, r3 + r4 - r2, -(r3 + r4 * 2.0), r4]
+    }
 }
 
 /// Why an integration stopped early.
@@ -266,6 +291,7 @@ mod tests {
             };
             let mut worst_node: f64 = 0.0;
             let mut worst_dense: f64 = 0.0;
+            let mut worst_monomial: f64 = 0.0;
             let mut steps = 0;
             let end = integrate(
                 |y| a * y,
@@ -275,8 +301,11 @@ mod tests {
                 |s| {
                     steps += 1;
                     worst_node = worst_node.max((s.y1 - exact(s.t0 + s.h)).norm());
+                    let c = s.monomial();
                     for th in [0.25, 0.5, 0.75] {
                         worst_dense = worst_dense.max((s.at(th) - exact(s.t0 + th * s.h)).norm());
+                        let poly: Vector2<f64> = (0..5).map(|k| c[k] * th.powi(k as i32)).sum();
+                        worst_monomial = worst_monomial.max((poly - s.at(th)).norm());
                     }
                     ControlFlow::Continue(())
                 },
@@ -289,6 +318,10 @@ mod tests {
                 "rtol {rtol}: dense {worst_dense}"
             );
             assert!(steps > 3);
+            assert!(
+                worst_monomial < 1e-13,
+                "rtol {rtol}: monomial {worst_monomial}"
+            );
         }
     }
 

@@ -1,15 +1,23 @@
 //! V for any DS by numerical rollout (paper, Secs. "Neural ODE" and "LPV-DS").
 
+use crate::closed_form::non_finite;
 use crate::ode::{integrate, DenseStep, Failure, OdeState, Tolerances};
 use crate::scan::{bracketed_root, Candidate, Tracker};
+use crate::search::{certify, Path, Probe, Search};
 use crate::{
-    check_minimiser_tolerances, check_state, check_tolerance, validate_common, BoundHorizon, Error,
-    Horizon, HorizonCap, MinimiserKind, ValueFunction, ValueSample,
+    check_horizon, check_limit, check_search, check_state, check_tolerance, validate_common,
+    BoundHorizon, Error, Horizon, HorizonCap, MinimiserKind, ValueFunction, ValueSample,
 };
 use ds_models::DynamicalSystem;
 use geometry::SafetyFunction;
 use nalgebra::{SMatrix, SVector};
 use std::ops::ControlFlow;
+
+/// The most dense-output samples per step (`samples_per_step`).
+pub const MAX_SAMPLES_PER_STEP: usize = 1024;
+
+/// The largest step limit accepted (`max_steps`).
+pub const MAX_STEPS: usize = 10_000_000;
 
 /// Settings of [`RolloutValue`].
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -22,13 +30,21 @@ pub struct RolloutSettings {
     pub relative_tolerance: f64,
     /// Absolute error tolerance of the Dormand-Prince steps (state length unit).
     pub absolute_tolerance: f64,
-    /// Dense-output samples per accepted step on which sign changes of d/dtau h are looked for.
+    /// Dense-output samples per accepted step on which sign changes of d/dtau h are looked for
+    /// first (1 to [`MAX_SAMPLES_PER_STEP`]); the search refines further where it must.
     pub samples_per_step: usize,
     /// Absolute tolerance on the minimiser time tau* (seconds).
     pub time_tolerance: f64,
     /// Two local minima whose values differ by at most this are a tie (length unit).
     pub tie_tolerance: f64,
-    /// The integration fails with a typed error past this many steps.
+    /// The search guarantee (length unit): no point of the computed rollout (the dense output)
+    /// has h below V by more than this (docs/math.md, "Minimum search").
+    pub value_tolerance: f64,
+    /// Probes the search may add to the dense-output samples per evaluation (at most
+    /// [`crate::MAX_REFINEMENTS`]); past it, V is a certified lower bound
+    /// ([`MinimiserKind::Bound`]).
+    pub max_refinements: usize,
+    /// The integration fails with a typed error past this many steps (1 to [`MAX_STEPS`]).
     pub max_steps: usize,
 }
 
@@ -39,9 +55,11 @@ impl Default for RolloutSettings {
             cap: HorizonCap::default(),
             relative_tolerance: 1e-8,
             absolute_tolerance: 1e-10,
-            samples_per_step: 4,
+            samples_per_step: 1,
             time_tolerance: 1e-12,
             tie_tolerance: 1e-9,
+            value_tolerance: 1e-7,
+            max_refinements: 10_000,
             max_steps: 100_000,
         }
     }
@@ -49,8 +67,13 @@ impl Default for RolloutSettings {
 
 /// V(x) = min over tau in [0, T(x)] of h(phi_tau(x)) for any DS, by integrating the augmented
 /// system x' = f(x), S' = J_f(x) S, S(0) = I (the variational equation, for grad V) with adaptive
-/// Dormand-Prince 5(4). Minima are bracketed on the dense output (`samples_per_step` points per
-/// step) by sign changes of grad h . f and refined on the interpolant with Brent's root finder.
+/// Dormand-Prince 5(4). The minimum search runs on the dense output y(tau), a quartic per step
+/// (docs/math.md, "Minimum search"): sign changes of d/dtau h(y(tau)) on `samples_per_step`
+/// points per step bracket local minima, refined with Brent's root finder; every other interval
+/// is certified by a lower bound of h from the polynomial's speed and acceleration bounds and the
+/// safety function's smoothness (or its bound over a ball), or bisected. The guarantee: V is
+/// attained on the computed rollout, and no point of it has h below V - `value_tolerance`; the
+/// computed rollout follows the true one to the integration tolerances.
 /// With the h_eta cap (the default) the integration stops as soon as the Lyapunov sublevel set the
 /// rollout has entered provably keeps h above the minimum found (at the latest in the eta-ball),
 /// which gives the same V exactly and is usually much shorter than T(x).
@@ -116,13 +139,19 @@ impl<D, S> RolloutValue<D, S> {
     {
         check_tolerance("relative_tolerance", settings.relative_tolerance)?;
         check_tolerance("absolute_tolerance", settings.absolute_tolerance)?;
-        if settings.samples_per_step == 0 || settings.max_steps == 0 {
-            return Err(Error::NotPositive {
-                what: "samples_per_step and max_steps",
-                value: 0.0,
-            });
-        }
-        check_minimiser_tolerances(settings.time_tolerance, settings.tie_tolerance)?;
+        check_limit(
+            "samples_per_step",
+            settings.samples_per_step,
+            1,
+            MAX_SAMPLES_PER_STEP,
+        )?;
+        check_limit("max_steps", settings.max_steps, 1, MAX_STEPS)?;
+        check_search(
+            settings.max_refinements,
+            settings.time_tolerance,
+            settings.tie_tolerance,
+            settings.value_tolerance,
+        )?;
         let (bound, cap) = validate_common(&ds, &safety, &settings.horizon, settings.cap)?;
         Ok(Self {
             ds,
@@ -154,6 +183,132 @@ impl<D, S> RolloutValue<D, S> {
     }
 }
 
+/// One accepted step's dense output, as the minimum search sees it: the state part of the
+/// interpolant in the monomial basis, y(theta) = sum_k c_k theta^k, tau = t0 + theta h.
+struct StepPath<'a, D, S, const N: usize> {
+    ds: &'a D,
+    safety: &'a S,
+    tracker: &'a mut Tracker<N>,
+    step: &'a DenseStep<Augmented<N>>,
+    c: [SVector<f64, N>; 5],
+    /// ||c_k|| for k >= 1.
+    norms: [f64; 5],
+    time_tolerance: f64,
+}
+
+impl<'a, D: DynamicalSystem<N>, S: SafetyFunction<N>, const N: usize> StepPath<'a, D, S, N> {
+    fn new(
+        ds: &'a D,
+        safety: &'a S,
+        tracker: &'a mut Tracker<N>,
+        step: &'a DenseStep<Augmented<N>>,
+        time_tolerance: f64,
+    ) -> Self {
+        let c = step.monomial_of(|y| y.x);
+        Self {
+            ds,
+            safety,
+            tracker,
+            step,
+            c,
+            // ||c_0|| never enters the speed or acceleration bounds.
+            norms: [0.0, c[1].norm(), c[2].norm(), c[3].norm(), c[4].norm()],
+            time_tolerance,
+        }
+    }
+
+    /// y(tau) and dy/dtau of the interpolant.
+    #[inline]
+    fn state(&self, t: f64) -> (SVector<f64, N>, SVector<f64, N>) {
+        let th = (t - self.step.t0) / self.step.h;
+        let c = &self.c;
+        let y = c[0] + (c[1] + (c[2] + (c[3] + c[4] * th) * th) * th) * th;
+        let dy = c[1] + (c[2] * 2.0 + (c[3] * 3.0 + c[4] * (4.0 * th)) * th) * th;
+        (y, dy / self.step.h)
+    }
+
+    fn probe_state(
+        &self,
+        t: f64,
+        y: &SVector<f64, N>,
+        dy: &SVector<f64, N>,
+    ) -> Result<Probe<N>, Error> {
+        let s = self.safety.evaluate(y);
+        let d = s.gradient.dot(dy);
+        if !(s.value.is_finite() && d.is_finite()) {
+            return Err(non_finite(&s.value, &s.gradient, dy));
+        }
+        Ok(Probe {
+            t,
+            g: s.value,
+            d,
+            y: *y,
+            minimiser: false,
+        })
+    }
+}
+
+impl<D: DynamicalSystem<N>, S: SafetyFunction<N>, const N: usize> Path<N>
+    for StepPath<'_, D, S, N>
+{
+    fn probe(&mut self, t: f64) -> Result<Probe<N>, Error> {
+        let (y, dy) = self.state(t);
+        self.probe_state(t, &y, &dy)
+    }
+
+    /// On [a, b] (theta <= theta_b <= 1): ||dy/dtheta|| <= sum_k k ||c_k|| theta_b^(k-1) and
+    /// ||d^2y/dtheta^2|| <= sum_k k (k-1) ||c_k|| theta_b^(k-2).
+    fn bend(&self, a: &Probe<N>, b: &Probe<N>) -> (f64, f64) {
+        let h = self.step.h;
+        let th = ((b.t - self.step.t0) / h).clamp(0.0, 1.0);
+        let n = &self.norms;
+        let speed = (n[1] + th * (2.0 * n[2] + th * (3.0 * n[3] + th * 4.0 * n[4]))) / h;
+        let acceleration = (2.0 * n[2] + th * (6.0 * n[3] + th * 12.0 * n[4])) / (h * h);
+        let radius = speed * (b.t - a.t);
+        let bend = match self.safety.curvature_on_ball(&a.y, radius) {
+            Some(c) => c.gradient * acceleration + c.concavity * speed * speed,
+            None => f64::INFINITY,
+        };
+        (bend, radius)
+    }
+
+    fn ball_bound(&self, a: &Probe<N>, radius: f64) -> f64 {
+        self.safety.lower_bound_on_ball(&a.y, radius)
+    }
+
+    fn locate(&mut self, a: &Probe<N>, b: &Probe<N>) -> Result<Probe<N>, Error> {
+        let t = bracketed_root(
+            |t| {
+                let (y, dy) = self.state(t);
+                self.safety.evaluate(&y).gradient.dot(&dy)
+            },
+            a.t,
+            b.t,
+            a.d,
+            b.d,
+            self.time_tolerance,
+        );
+        let (y, dy) = self.state(t);
+        let probe = self.probe_state(t, &y, &dy)?;
+        let at = self.step.at((t - self.step.t0) / self.step.h);
+        let s = self.safety.evaluate(&at.x);
+        let candidate = Candidate {
+            time: t,
+            value: s.value,
+            grad_h: s.gradient,
+            velocity: self.ds.velocity(&at.x),
+            sensitivity: at.s,
+            kind: MinimiserKind::Interior,
+        };
+        candidate.check()?;
+        self.tracker.offer(candidate);
+        Ok(Probe {
+            minimiser: true,
+            ..probe
+        })
+    }
+}
+
 impl<const N: usize, D: DynamicalSystem<N>, S: SafetyFunction<N>> ValueFunction<N>
     for RolloutValue<D, S>
 {
@@ -161,43 +316,64 @@ impl<const N: usize, D: DynamicalSystem<N>, S: SafetyFunction<N>> ValueFunction<
         check_state(x)?;
         let (ds, safety, settings) = (&self.ds, &self.safety, &self.settings);
         let horizon = self.bound.time(ds.certificate(), x);
+        check_horizon(&horizon)?;
         let t_end = horizon.time;
         let mut tracker = Tracker::new(settings.tie_tolerance);
+        let mut search = Search::new(
+            self.cap,
+            settings.value_tolerance,
+            settings.tie_tolerance,
+            settings.max_refinements,
+        );
+        let start = Augmented {
+            x: *x,
+            s: SMatrix::identity(),
+        };
         let candidate = |time: f64, y: &Augmented<N>, kind: MinimiserKind| {
             let s = safety.evaluate(&y.x);
-            Candidate {
+            let c = Candidate {
                 time,
                 value: s.value,
                 grad_h: s.gradient,
                 velocity: ds.velocity(&y.x),
                 sensitivity: y.s,
                 kind,
-            }
+            };
+            c.check().map(|()| c)
         };
-        let rate = |y: &SVector<f64, N>| safety.evaluate(y).gradient.dot(&ds.velocity(y));
-        let start = Augmented {
-            x: *x,
-            s: SMatrix::identity(),
+        let s0 = safety.evaluate(x);
+        let f0 = ds.velocity(x);
+        let d0 = s0.gradient.dot(&f0);
+        if !(s0.value.is_finite() && d0.is_finite()) {
+            return Err(non_finite(&s0.value, &s0.gradient, &f0));
+        }
+        let mut previous = Probe {
+            t: 0.0,
+            g: s0.value,
+            d: d0,
+            y: *x,
+            minimiser: false,
         };
-        let mut previous = rate(x);
-        if previous >= 0.0 || t_end == 0.0 {
-            tracker.offer(candidate(0.0, &start, MinimiserKind::Start));
+        search.attained(s0.value);
+        if d0 >= 0.0 || t_end == 0.0 {
+            tracker.offer(candidate(0.0, &start, MinimiserKind::Start)?);
         }
         if t_end == 0.0 {
-            return Ok(tracker.finish(&horizon, self.cap));
+            return tracker.finish(&horizon, self.cap, &search);
         }
         let m = settings.samples_per_step;
         // With the h_eta cap the integration can stop early, exactly: from a state y the rollout
         // stays in {V_L <= V_L(y)} (V_L decreases), inside the ball of radius
         // r = sqrt(V_L(y) / c1) around x*, where h >= lower_bound_on_ball(x*, r). Once that bound
         // reaches h_eta or exceeds the best minimum so far (by the tie tolerance), nothing later
-        // can lower V or tie with it. At r = eta this is
-        // the eta-ball itself. The certified horizon T(x) is only a bound on that time and can be
-        // far longer (alpha_L is conservative for learned DS).
+        // can lower V or tie with it. At r = eta this is the eta-ball itself. The certified
+        // horizon T(x) is only a bound on that time and can be far longer (alpha_L is
+        // conservative for learned DS).
         let certificate = ds.certificate();
         let stop_early = settings.cap == HorizonCap::EtaBall;
         let cap = self.cap;
         let mut entered = false;
+        let mut fault = None;
         let tolerances = Tolerances {
             rtol: settings.relative_tolerance,
             atol: settings.absolute_tolerance,
@@ -208,30 +384,26 @@ impl<const N: usize, D: DynamicalSystem<N>, S: SafetyFunction<N>> ValueFunction<
             Augmented { x: f, s: j * y.s }
         };
         let observe = |step: &DenseStep<Augmented<N>>| {
-            let mut theta_prev = 0.0;
+            let mut path = StepPath::new(ds, safety, &mut tracker, step, settings.time_tolerance);
             for j in 1..=m {
-                let theta = j as f64 / m as f64;
-                let y = if j == m { step.y1 } else { step.at(theta) };
-                let d = rate(&y.x);
-                if previous < 0.0 && d >= 0.0 {
-                    let tol = settings.time_tolerance / step.h;
-                    let th = bracketed_root(
-                        |th| rate(&step.at(th).x),
-                        theta_prev,
-                        theta,
-                        previous,
-                        d,
-                        tol,
-                    );
-                    let y = step.at(th);
-                    tracker.offer(candidate(
-                        step.t0 + th * step.h,
-                        &y,
-                        MinimiserKind::Interior,
-                    ));
+                let t = if j == m {
+                    step.t0 + step.h
+                } else {
+                    step.t0 + step.h * (j as f64 / m as f64)
+                };
+                let probe = match path.probe(t) {
+                    Ok(p) => p,
+                    Err(e) => {
+                        fault = Some(e);
+                        return ControlFlow::Break(());
+                    }
+                };
+                search.attained(probe.g);
+                if let Err(e) = certify(&mut path, &mut search, previous, probe) {
+                    fault = Some(e);
+                    return ControlFlow::Break(());
                 }
-                previous = d;
-                theta_prev = theta;
+                previous = probe;
             }
             if stop_early {
                 let r = (certificate.lyapunov(&step.y1.x).max(0.0) / certificate.c1()).sqrt();
@@ -262,9 +434,20 @@ impl<const N: usize, D: DynamicalSystem<N>, S: SafetyFunction<N>> ValueFunction<
                 reason: "state became non-finite",
             },
         })?;
-        if previous < 0.0 && !entered {
-            tracker.offer(candidate(t_end, &end, MinimiserKind::HorizonEnd));
+        if let Some(e) = fault {
+            return Err(e);
         }
-        Ok(tracker.finish(&horizon, self.cap))
+        if previous.d < 0.0 {
+            if entered {
+                // Stopped early while h still decreases: everything from here on is at least the
+                // stopping bound, which is at least the cap or above the best minimum, so this
+                // point is never the minimiser of an uncapped V (it only makes the cap explicit
+                // when no minimum was found before).
+                tracker.offer(candidate(previous.t, &end, MinimiserKind::Capped)?);
+            } else {
+                tracker.offer(candidate(t_end, &end, MinimiserKind::HorizonEnd)?);
+            }
+        }
+        tracker.finish(&horizon, self.cap, &search)
     }
 }

@@ -1,8 +1,10 @@
 //! The shared machinery of every rollout-minimum value function: candidate minimisers found on a
 //! dense time grid and refined by bracketing, the documented tie-breaks, and the exact gradient
-//! (MATH-NOTES, "Gradient of V").
+//! (docs/math.md, "Gradient of V").
 
-use crate::{HorizonTime, Minimiser, MinimiserKind, ValueSample};
+use crate::search::Search;
+use crate::{Error, HorizonTime, Minimiser, MinimiserKind, ValueSample};
+use ds_models::all_finite;
 use nalgebra::{SMatrix, SVector};
 
 /// An interior minimiser is a *kink* (a V-shaped minimum, e.g. a rollout through the centre of a
@@ -28,7 +30,25 @@ pub(crate) struct Candidate<const N: usize> {
     pub kind: MinimiserKind,
 }
 
-/// Keeps the lowest candidate; candidates must be offered in increasing time.
+impl<const N: usize> Candidate<N> {
+    /// Every number that enters V and grad V must be finite (docs/math.md, "Non-finite values").
+    pub fn check(&self) -> Result<(), Error> {
+        let finite = self.time.is_finite()
+            && self.value.is_finite()
+            && all_finite(&self.grad_h)
+            && all_finite(&self.velocity)
+            && all_finite(&self.sensitivity);
+        if finite {
+            Ok(())
+        } else {
+            Err(Error::NotFinite {
+                what: "h, grad h, f or d phi / dx at the minimiser",
+            })
+        }
+    }
+}
+
+/// Keeps the lowest candidate.
 ///
 /// Tie-break (documented on [`crate::ValueFunction`]): candidates within `tie_tolerance` of the
 /// lowest are a tie, and the earliest one along the rollout wins.
@@ -47,6 +67,8 @@ impl<const N: usize> Tracker<N> {
         }
     }
 
+    /// Candidates may come in any time order (the search locates a bracket's minimiser before it
+    /// refines the intervals before it); among tied candidates the earliest is kept.
     pub fn offer(&mut self, c: Candidate<N>) {
         match &self.best {
             None => self.best = Some(c),
@@ -56,6 +78,9 @@ impl<const N: usize> Tracker<N> {
                     self.tie = false;
                 } else if c.value <= b.value + self.tie_tolerance {
                     self.tie = true;
+                    if c.time < b.time {
+                        self.best = Some(c);
+                    }
                 }
             }
         }
@@ -66,35 +91,50 @@ impl<const N: usize> Tracker<N> {
         self.best.as_ref().map_or(f64::INFINITY, |b| b.value)
     }
 
-    /// V, grad V and the minimiser from the best candidate, the horizon and the cap h_eta.
-    pub fn finish(self, horizon: &HorizonTime<N>, cap: f64) -> ValueSample<N> {
+    /// V, grad V and the minimiser from the best candidate, the horizon, the cap h_eta and what
+    /// the search could not resolve (docs/math.md, "Minimum search"): where an uncertified
+    /// interval's lower bound (`search.floor`) lies more than the tolerance below the value, V is
+    /// that bound ([`MinimiserKind::Bound`]), so an unresolved search errs on the unsafe side.
+    pub fn finish(
+        self,
+        horizon: &HorizonTime<N>,
+        cap: f64,
+        search: &Search,
+    ) -> Result<ValueSample<N>, Error> {
+        let mut sample = self.attained(horizon, cap)?;
+        if search.floor < sample.value - search.tolerance {
+            sample.value = search.floor;
+            sample.minimiser.kind = MinimiserKind::Bound;
+        }
+        Ok(sample)
+    }
+
+    fn attained(self, horizon: &HorizonTime<N>, cap: f64) -> Result<ValueSample<N>, Error> {
+        let capped = |time| ValueSample {
+            value: cap,
+            gradient: SVector::zeros(),
+            minimiser: Minimiser {
+                time,
+                kind: MinimiserKind::Capped,
+                tie: false,
+                head_on: false,
+            },
+            horizon: horizon.time,
+        };
         let Some(c) = self.best else {
-            // Unreachable by construction (tau = 0 or tau = T is always offered when nothing
-            // else is); report the cap, which is a valid upper bound of V, if it ever happens.
-            return ValueSample {
-                value: cap,
-                gradient: SVector::zeros(),
-                minimiser: Minimiser {
-                    time: 0.0,
-                    kind: MinimiserKind::Capped,
-                    tie: false,
-                    head_on: false,
-                },
-                horizon: horizon.time,
+            // tau = 0 is offered when g' >= 0 there, tau = T when g' < 0 there, and otherwise a
+            // bracket holds the minimum; the search skips only brackets that lie above the cap
+            // or above an attained value (docs/math.md, "Minimum search"). So no candidate
+            // means every bracket lay above the cap: V = h_eta. Without a cap this cannot
+            // happen, and no value is reported without a minimiser.
+            return if cap.is_finite() {
+                Ok(capped(horizon.time))
+            } else {
+                Err(Error::NoMinimiser)
             };
         };
         if c.value >= cap {
-            return ValueSample {
-                value: cap,
-                gradient: SVector::zeros(),
-                minimiser: Minimiser {
-                    time: c.time,
-                    kind: MinimiserKind::Capped,
-                    tie: false,
-                    head_on: false,
-                },
-                horizon: horizon.time,
-            };
+            return Ok(capped(c.time));
         }
         let mut head_on = false;
         let gradient = match c.kind {
@@ -104,13 +144,15 @@ impl<const N: usize> Tracker<N> {
                 head_on = kink;
                 c.sensitivity.transpose() * g
             }
-            // The paper's formula misses the second term (MATH-NOTES, "Gradient of V").
+            // The paper's formula misses the second term (docs/math.md, "Gradient of V").
             MinimiserKind::HorizonEnd => {
                 c.sensitivity.transpose() * c.grad_h + c.grad_h.dot(&c.velocity) * horizon.gradient
             }
-            MinimiserKind::Capped | MinimiserKind::Learned => SVector::zeros(),
+            MinimiserKind::Capped | MinimiserKind::Learned | MinimiserKind::Bound => {
+                SVector::zeros()
+            }
         };
-        ValueSample {
+        Ok(ValueSample {
             value: c.value,
             gradient,
             minimiser: Minimiser {
@@ -120,7 +162,7 @@ impl<const N: usize> Tracker<N> {
                 head_on,
             },
             horizon: horizon.time,
-        }
+        })
     }
 }
 
@@ -133,8 +175,8 @@ impl<const N: usize> Tracker<N> {
 /// is taken: the component across the path, rescaled to ||grad h|| (exact for a signed distance,
 /// whose gradient has unit length). Exactly head-on (no component across the path, or grad h = 0
 /// at a ball's centre), the side is fixed: f rotated by +90 degrees in 2-D, in more dimensions the
-/// unit vector across f closest to the coordinate axis least aligned with f (MATH-NOTES,
-/// "Exactly head-on").
+/// unit vector across f closest to the coordinate axis least aligned with f (docs/math.md,
+/// "Ties and head-on").
 pub(crate) fn across_path<const N: usize>(
     g: &SVector<f64, N>,
     f: &SVector<f64, N>,

@@ -2,12 +2,13 @@
 //! rollout minimum over sampled times.
 
 use crate::{
-    check_state, check_tolerance, validate_common, BoundHorizon, Error, Horizon, HorizonCap,
-    Minimiser, MinimiserKind, ValueFunction, ValueSample,
+    check_horizon, check_limit, check_state, check_tolerance, validate_common, BoundHorizon, Error,
+    Horizon, HorizonCap, Minimiser, MinimiserKind, ValueFunction, ValueSample,
 };
-use ds_models::Flow;
+use ds_models::{all_finite, Flow};
 use geometry::SafetyFunction;
 use nalgebra::SVector;
+use std::ops::ControlFlow;
 
 /// A softmin of n values with its bracket.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -24,13 +25,21 @@ pub struct Softmin {
 /// log-sum-exp shift so no exponent is positive; `weights` (same length) receives the softmax
 /// weights w_k = exp(-beta d_k) / sum_j exp(-beta d_j), which are d value / d d_k.
 ///
-/// Returns `None` for an empty input, mismatched lengths or a sharpness that is not positive.
+/// Returns `None` for an empty input, mismatched lengths, a sharpness that is not positive and
+/// finite, or a value that is NaN or -infinity, or when every value is +infinity (docs/math.md,
+/// "Non-finite values": no NaN result is ever returned).
 pub fn softmin(values: &[f64], sharpness: f64, weights: &mut [f64]) -> Option<Softmin> {
-    if values.is_empty() || weights.len() != values.len() || sharpness.is_nan() || sharpness <= 0.0
+    if values.is_empty()
+        || weights.len() != values.len()
+        || !(sharpness.is_finite() && sharpness > 0.0)
+        || values.iter().any(|v| v.is_nan() || *v == f64::NEG_INFINITY)
     {
         return None;
     }
     let min = values.iter().copied().fold(f64::INFINITY, f64::min);
+    if !min.is_finite() {
+        return None;
+    }
     let mut sum = 0.0;
     for (w, &d) in weights.iter_mut().zip(values) {
         *w = (-sharpness * (d - min)).exp();
@@ -46,21 +55,47 @@ pub fn softmin(values: &[f64], sharpness: f64, weights: &mut [f64]) -> Option<So
     })
 }
 
+/// What [`SoftminValue::bracket`] knows of the continuous rollout minimum
+/// m = min over tau in [0, T(x)] of h(phi_tau(x)) (docs/math.md, "Softmin sampling gap").
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SoftminBracket {
+    /// The paper's softmin over the samples, -(1/beta) ln sum_k exp(-beta d_k): in
+    /// [sampled - ln(n)/beta, sampled], but not a bound of m.
+    pub softmin: f64,
+    /// min_k d_k over the samples (an upper bound of m: it is attained).
+    pub sampled: f64,
+    /// The sampling gap: the largest d_k - l_k, with l_k the safety function's lower bound of h
+    /// over a ball that holds the path between samples k and k + 1 (its radius: the speed bound
+    /// of the flow there times the sample spacing).
+    pub gap: f64,
+    /// A guaranteed lower bound of m: min_k l_k (and the last sample's h).
+    pub lower_bound: f64,
+}
+
 /// Settings of [`SoftminValue`].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SoftminSettings {
     /// The horizon T(x); the samples are tau_k = k T(x) / (n - 1).
     pub horizon: Horizon,
-    /// n >= 2: number of rollout samples.
+    /// n: number of rollout samples, 2 to [`MAX_SOFTMIN_SAMPLES`].
     pub samples: usize,
     /// beta > 0: sharpness (1 / length unit); the gap to the sampled minimum is at most ln(n)/beta.
     pub sharpness: f64,
 }
 
-/// V(x) = -(1/beta) ln sum_k exp(-beta h(phi_tau_k(x))) over n samples of the closed-form rollout
-/// (paper, Sec. "SE(3) Reachability"): differentiable everywhere, below the sampled minimum by at
-/// most ln(n)/beta. The gradient is exact for this discrete formula, including the dependence of
-/// the sample times on T(x): grad V = sum_k w_k (S_k^T g_k + (g_k . f_k) (k/(n-1)) grad T).
+/// The softmin value of the paper's Sec. "SE(3) Reachability", made sound (docs/math.md, "Softmin
+/// sampling gap"): with d_k = h(phi_tau_k(x)) at n samples tau_k = k T(x) / (n - 1) of the
+/// closed-form rollout,
+///
+/// V(x) = -(1/beta) ln sum_k exp(-beta d_k) - gap(x),
+///
+/// where gap(x) = max_k (d_k - l_k) is the sampling gap of [`SoftminBracket`]. The paper's softmin
+/// alone lies below the *sampled* minimum, which is not a bound of the continuous one: a small
+/// obstacle between two samples would read as safe. With the gap, V is at most the continuous
+/// rollout minimum, so V >= 0 certifies the rollout; it is below that minimum by at most
+/// ln(n)/beta plus twice the gap. The gradient is exact for the softmin term, including the
+/// dependence of the sample times on T(x): sum_k w_k (S_k^T g_k + (g_k . f_k) (k/(n-1)) grad T);
+/// the gap, a maximum over samples that shrinks with the spacing, is not differentiated.
 #[derive(Clone, Debug)]
 pub struct SoftminValue<D, S> {
     ds: D,
@@ -76,12 +111,7 @@ impl<D, S> SoftminValue<D, S> {
         D: Flow<N>,
         S: SafetyFunction<N>,
     {
-        if settings.samples < 2 {
-            return Err(Error::NotPositive {
-                what: "samples - 1",
-                value: settings.samples as f64 - 1.0,
-            });
-        }
+        check_limit("samples", settings.samples, 2, MAX_SOFTMIN_SAMPLES)?;
         check_tolerance("sharpness", settings.sharpness)?;
         let (bound, _) = validate_common(&ds, &safety, &settings.horizon, HorizonCap::Off)?;
         Ok(Self {
@@ -92,49 +122,111 @@ impl<D, S> SoftminValue<D, S> {
         })
     }
 
-    /// ln(n) / beta: the largest gap between V and the sampled minimum.
+    /// ln(n) / beta: the largest gap between the softmin term and the sampled minimum.
     pub fn error_bound(&self) -> f64 {
         (self.settings.samples as f64).ln() / self.settings.sharpness
     }
 }
 
-impl<const N: usize, D: Flow<N>, S: SafetyFunction<N>> ValueFunction<N> for SoftminValue<D, S> {
-    fn evaluate(&self, x: &SVector<f64, N>) -> Result<ValueSample<N>, Error> {
+/// The most rollout samples of [`SoftminValue`] (`samples`).
+pub const MAX_SOFTMIN_SAMPLES: usize = 1 << 20;
+
+impl<D, S> SoftminValue<D, S> {
+    /// The softmin term, the sampled minimum, the sampling gap and the guaranteed lower bound of
+    /// the continuous rollout minimum at x (see [`SoftminBracket`]).
+    pub fn bracket<const N: usize>(&self, x: &SVector<f64, N>) -> Result<SoftminBracket, Error>
+    where
+        D: Flow<N>,
+        S: SafetyFunction<N>,
+    {
+        Ok(self.compute(x, false)?.0)
+    }
+
+    /// The bracket, and with `gradient` the softmin term's gradient and the sampled minimiser.
+    fn compute<const N: usize>(
+        &self,
+        x: &SVector<f64, N>,
+        gradient: bool,
+    ) -> Result<(SoftminBracket, ValueSample<N>), Error>
+    where
+        D: Flow<N>,
+        S: SafetyFunction<N>,
+    {
         check_state(x)?;
         let (ds, safety) = (&self.ds, &self.safety);
         let n = self.settings.samples;
         let beta = self.settings.sharpness;
         let horizon = self.bound.time(ds.certificate(), x);
+        check_horizon(&horizon)?;
         let dt = horizon.time / (n - 1) as f64;
-        // Pass 1: the minimum, for the log-sum-exp shift. Pass 2: weights and gradient.
-        let mut min = f64::INFINITY;
+        // Pass 1: the minimum (for the log-sum-exp shift), the gap and the lower bound. Pass 2:
+        // weights and gradient.
+        let mut sampled = f64::INFINITY;
         let mut argmin = 0;
+        let mut gap: f64 = 0.0;
+        let mut lower_bound = f64::INFINITY;
+        let mut finite = true;
         ds.sample_flow(x, dt, n, &mut |k, y| {
             let d = safety.value(y);
-            if d < min {
-                min = d;
+            let l = if k + 1 < n {
+                safety.lower_bound_on_ball(y, ds.window(y, dt).radius)
+            } else {
+                d
+            };
+            if !(d.is_finite() && l.is_finite()) {
+                finite = false;
+                return ControlFlow::Break(());
+            }
+            if d < sampled {
+                sampled = d;
                 argmin = k;
             }
+            gap = gap.max(d - l);
+            lower_bound = lower_bound.min(l);
+            ControlFlow::Continue(())
         });
+        if !finite {
+            return Err(Error::NotFinite {
+                what: "safety function h or its ball bound along the rollout",
+            });
+        }
         let mut sum = 0.0;
-        let mut gradient = SVector::<f64, N>::zeros();
+        let mut grad = SVector::<f64, N>::zeros();
         ds.sample_flow(x, dt, n, &mut |k, y| {
-            let s = safety.evaluate(y);
-            let w = (-beta * (s.value - min)).exp();
-            sum += w;
-            let tau = k as f64 * dt;
-            let along = s.gradient.dot(&ds.velocity(y)) * (k as f64 / (n - 1) as f64);
-            gradient +=
-                w * (ds.sensitivity(x, tau).transpose() * s.gradient + along * horizon.gradient);
+            if gradient {
+                let s = safety.evaluate(y);
+                let w = (-beta * (s.value - sampled)).exp();
+                sum += w;
+                let tau = k as f64 * dt;
+                let along = s.gradient.dot(&ds.velocity(y)) * (k as f64 / (n - 1) as f64);
+                grad += w
+                    * (ds.sensitivity(x, tau).transpose() * s.gradient + along * horizon.gradient);
+            } else {
+                sum += (-beta * (safety.value(y) - sampled)).exp();
+            }
+            ControlFlow::Continue(())
         });
+        let softmin = sampled - sum.ln() / beta;
+        let grad = grad / sum;
+        if !(softmin.is_finite() && all_finite(&grad)) {
+            return Err(Error::NotFinite {
+                what: "softmin value or gradient",
+            });
+        }
         let kind = match argmin {
             0 => MinimiserKind::Start,
             k if k == n - 1 => MinimiserKind::HorizonEnd,
             _ => MinimiserKind::Interior,
         };
-        Ok(ValueSample {
-            value: min - sum.ln() / beta,
-            gradient: gradient / sum,
+        let bracket = SoftminBracket {
+            softmin,
+            sampled,
+            gap,
+            lower_bound,
+        };
+        let sample = ValueSample {
+            value: softmin - gap,
+            gradient: grad,
             minimiser: Minimiser {
                 time: argmin as f64 * dt,
                 kind,
@@ -142,6 +234,13 @@ impl<const N: usize, D: Flow<N>, S: SafetyFunction<N>> ValueFunction<N> for Soft
                 head_on: false,
             },
             horizon: horizon.time,
-        })
+        };
+        Ok((bracket, sample))
+    }
+}
+
+impl<const N: usize, D: Flow<N>, S: SafetyFunction<N>> ValueFunction<N> for SoftminValue<D, S> {
+    fn evaluate(&self, x: &SVector<f64, N>) -> Result<ValueSample<N>, Error> {
+        Ok(self.compute(x, true)?.1)
     }
 }

@@ -8,6 +8,10 @@ use clarabel::solver::{
 };
 use nalgebra::SVector;
 
+/// The most rows a [`ClarabelQp`] is set up for (its dense constraint matrix holds
+/// rows x (N + 1) numbers).
+pub const MAX_CLARABEL_ROWS: usize = 10_000;
+
 /// min 1/2 ||u||^2 (+ w delta^2) subject to a fixed number of rows normal . u + slack delta >= bound,
 /// solved by Clarabel. The problem structure (a dense constraint matrix, all entries stored) is
 /// set up once in [`ClarabelQp::new`]; each [`ClarabelQp::solve`] only updates A's values and b
@@ -40,10 +44,11 @@ impl<const N: usize> ClarabelQp<N> {
                 });
             }
         }
-        if rows == 0 {
-            return Err(Error::NotPositive {
-                what: "number of constraint rows",
-                value: 0.0,
+        if rows == 0 || rows > MAX_CLARABEL_ROWS {
+            return Err(Error::RowCount {
+                expected: MAX_CLARABEL_ROWS,
+                found: rows,
+                context: "ClarabelQp::new takes 1 to MAX_CLARABEL_ROWS rows",
             });
         }
         let with_slack = slack_weight.is_some();
@@ -102,9 +107,15 @@ impl<const N: usize> ClarabelQp<N> {
     /// numerical trouble) or the row count is wrong.
     pub fn solve(&mut self, rows: &[Constraint<N>]) -> Result<Option<QpSolution<N>>, Error> {
         if rows.len() != self.rows {
-            return Err(Error::TooManyConstraints {
-                max: self.rows,
+            return Err(Error::RowCount {
+                expected: self.rows,
                 found: rows.len(),
+                context: "ClarabelQp::solve takes exactly the rows it was set up for",
+            });
+        }
+        if !rows.iter().all(Constraint::is_finite) {
+            return Err(Error::NotFinite {
+                what: "a constraint row",
             });
         }
         let m = self.rows;

@@ -18,13 +18,15 @@ pub enum Error {
         /// The value given.
         value: f64,
     },
-    /// More constraints than the exact small-QP path handles (use [`crate::ClarabelQp`]).
-    #[error("the exact small QP takes at most {max} constraints, found {found}")]
-    TooManyConstraints {
-        /// The limit.
-        max: usize,
+    /// A solver was given a number of rows it does not take.
+    #[error("{context}: expected {expected}, found {found} rows")]
+    RowCount {
+        /// The number expected (or the largest accepted).
+        expected: usize,
         /// The number given.
         found: usize,
+        /// Which call and what it takes.
+        context: &'static str,
     },
     /// A modulation filter was given no obstacle.
     #[error("a modulation filter needs at least one obstacle")]

@@ -2,10 +2,10 @@
 
 use crate::qp::{project_one, solve_small, Barrier, Constraint};
 use crate::Error;
-use ds_models::DynamicalSystem;
-use geometry::SafetyFunction;
+use ds_models::{all_finite, DynamicalSystem};
+use geometry::{SafetyFunction, SafetyValue};
 use nalgebra::SVector;
-use reach_value::ValueFunction;
+use reach_value::{ValueFunction, ValueSample};
 
 /// What a filter did this tick.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -87,7 +87,7 @@ pub(crate) fn check_gain(what: &'static str, gain: f64) -> Result<(), Error> {
 }
 
 pub(crate) fn check_state<const N: usize>(x: &SVector<f64, N>) -> Result<(), Error> {
-    if x.iter().all(|v| v.is_finite()) {
+    if ds_models::all_finite(x) {
         Ok(())
     } else {
         Err(Error::NotFinite { what: "state x" })
@@ -136,20 +136,78 @@ fn solve_with_policy<const N: usize>(
     }
 }
 
+/// The tick's outcome, checked: a command, correction, slack, V or h that is not finite is an
+/// error, never a `Passthrough` or `Corrected` tick (docs/math.md, "Non-finite values").
 fn outcome<const N: usize>(
     nominal: SVector<f64, N>,
     (correction, slack, status): (SVector<f64, N>, f64, FilterStatus),
     value: Option<f64>,
     safety: f64,
-) -> FilterOutcome<N> {
-    FilterOutcome {
-        command: nominal + correction,
+) -> Result<FilterOutcome<N>, Error> {
+    let command = nominal + correction;
+    if !(all_finite(&command) && all_finite(&correction) && slack.is_finite()) {
+        return Err(Error::NotFinite {
+            what: "filtered command",
+        });
+    }
+    if !(safety.is_finite() && value.is_none_or(f64::is_finite)) {
+        return Err(Error::NotFinite {
+            what: "h(x) or V(x) of the tick",
+        });
+    }
+    Ok(FilterOutcome {
+        command,
         nominal,
         correction,
         slack,
         status,
         value,
         safety,
+    })
+}
+
+/// The nominal velocity f(x), which every row is built from, must be finite.
+pub(crate) fn nominal_velocity<const N: usize>(
+    ds: &(impl DynamicalSystem<N> + ?Sized),
+    x: &SVector<f64, N>,
+) -> Result<SVector<f64, N>, Error> {
+    let f = ds.velocity(x);
+    if all_finite(&f) {
+        Ok(f)
+    } else {
+        Err(Error::NotFinite {
+            what: "nominal velocity f(x)",
+        })
+    }
+}
+
+/// V(x) and grad V(x) from the value function, checked finite (a NaN row would read as satisfied).
+fn value_sample<const N: usize>(
+    value: &(impl ValueFunction<N> + ?Sized),
+    x: &SVector<f64, N>,
+) -> Result<ValueSample<N>, Error> {
+    let v = value.evaluate(x)?;
+    if v.value.is_finite() && all_finite(&v.gradient) {
+        Ok(v)
+    } else {
+        Err(Error::NotFinite {
+            what: "V(x) or grad V(x)",
+        })
+    }
+}
+
+/// h(x) and grad h(x), checked finite.
+fn safety_sample<const N: usize>(
+    safety: &(impl SafetyFunction<N> + ?Sized),
+    x: &SVector<f64, N>,
+) -> Result<SafetyValue<N>, Error> {
+    let h = safety.evaluate(x);
+    if h.value.is_finite() && all_finite(&h.gradient) {
+        Ok(h)
+    } else {
+        Err(Error::NotFinite {
+            what: "h(x) or grad h(x)",
+        })
     }
 }
 
@@ -171,9 +229,9 @@ impl<const N: usize, D: DynamicalSystem<N>, S: SafetyFunction<N>> SafetyFilter<N
 {
     fn filter(&self, x: &SVector<f64, N>) -> Result<FilterOutcome<N>, Error> {
         check_state(x)?;
-        let f = self.ds.velocity(x);
+        let f = nominal_velocity(&self.ds, x)?;
         let zero = (SVector::zeros(), 0.0, FilterStatus::Passthrough);
-        Ok(outcome(f, zero, None, self.safety.value(x)))
+        outcome(f, zero, None, self.safety.value(x))
     }
 }
 
@@ -189,7 +247,7 @@ pub struct CbfOnVSettings {
 /// The paper's filter, Eq. (qp-safety): min ||u||^2 s.t. grad V . (f + u) + alpha_V V >= 0, by the
 /// exact closed-form projection.
 ///
-/// Caution (MATH-NOTES, "Filters"): started from V < 0 outside the obstacle, this filter only
+/// Caution (docs/math.md, "Which filter is safe from V < 0"): started from V < 0 outside the obstacle, this filter only
 /// drives V up towards 0 and *can* collide (min h = -0.15 was seen). Use [`StackedFilter`] (the
 /// default of the project) unless you know the state starts in {V >= 0}.
 pub struct CbfOnV<D, V, S> {
@@ -220,8 +278,8 @@ where
 {
     fn filter(&self, x: &SVector<f64, N>) -> Result<FilterOutcome<N>, Error> {
         check_state(x)?;
-        let f = self.ds.velocity(x);
-        let v = self.value.evaluate(x)?;
+        let f = nominal_velocity(&self.ds, x)?;
+        let v = value_sample(&self.value, x)?;
         let row = Barrier {
             value: v.value,
             gradient: v.gradient,
@@ -229,7 +287,7 @@ where
         }
         .constraint(&f);
         let solved = solve_with_policy(&[row], None, self.settings.infeasible, &f);
-        Ok(outcome(f, solved, Some(v.value), self.safety.value(x)))
+        outcome(f, solved, Some(v.value), self.safety.value(x))
     }
 }
 
@@ -277,9 +335,9 @@ where
 {
     fn filter(&self, x: &SVector<f64, N>) -> Result<FilterOutcome<N>, Error> {
         check_state(x)?;
-        let f = self.ds.velocity(x);
-        let v = self.value.evaluate(x)?;
-        let h = self.safety.evaluate(x);
+        let f = nominal_velocity(&self.ds, x)?;
+        let v = value_sample(&self.value, x)?;
+        let h = safety_sample(&self.safety, x)?;
         let rows = [
             Barrier {
                 value: h.value,
@@ -295,7 +353,7 @@ where
             .constraint(&f),
         ];
         let solved = solve_with_policy(&rows, None, self.settings.infeasible, &f);
-        Ok(outcome(f, solved, Some(v.value), h.value))
+        outcome(f, solved, Some(v.value), h.value)
     }
 }
 
@@ -369,9 +427,14 @@ where
 {
     fn filter(&self, x: &SVector<f64, N>) -> Result<FilterOutcome<N>, Error> {
         check_state(x)?;
-        let f = self.ds.velocity(x);
-        let v = self.value.evaluate(x)?;
+        let f = nominal_velocity(&self.ds, x)?;
+        let v = value_sample(&self.value, x)?;
         let (lyapunov, lyapunov_gradient) = self.ds.certificate().lyapunov_and_gradient(x);
+        if !(lyapunov.is_finite() && all_finite(&lyapunov_gradient)) {
+            return Err(Error::NotFinite {
+                what: "V_L(x) or grad V_L(x)",
+            });
+        }
         let rows = lyapunov_slack_rows(
             &f,
             &Barrier {
@@ -389,7 +452,7 @@ where
             self.settings.infeasible,
             &f,
         );
-        Ok(outcome(f, solved, Some(v.value), self.safety.value(x)))
+        outcome(f, solved, Some(v.value), self.safety.value(x))
     }
 }
 
@@ -424,8 +487,8 @@ impl<D, S> CbfOnH<D, S> {
 impl<const N: usize, D: DynamicalSystem<N>, S: SafetyFunction<N>> SafetyFilter<N> for CbfOnH<D, S> {
     fn filter(&self, x: &SVector<f64, N>) -> Result<FilterOutcome<N>, Error> {
         check_state(x)?;
-        let f = self.ds.velocity(x);
-        let h = self.safety.evaluate(x);
+        let f = nominal_velocity(&self.ds, x)?;
+        let h = safety_sample(&self.safety, x)?;
         let row = Barrier {
             value: h.value,
             gradient: h.gradient,
@@ -433,6 +496,6 @@ impl<const N: usize, D: DynamicalSystem<N>, S: SafetyFunction<N>> SafetyFilter<N
         }
         .constraint(&f);
         let solved = solve_with_policy(&[row], None, InfeasiblePolicy::Priority, &f);
-        Ok(outcome(f, solved, None, h.value))
+        outcome(f, solved, None, h.value)
     }
 }

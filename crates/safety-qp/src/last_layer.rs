@@ -7,7 +7,7 @@ use crate::filters::{
 };
 use crate::{Error, SafetyFilter};
 use ds_models::neural::MAX_WIDTH;
-use ds_models::{DynamicalSystem, StableNode};
+use ds_models::{all_finite, DynamicalSystem, StableNode};
 use geometry::SafetyFunction;
 use nalgebra::SVector;
 use reach_value::ValueFunction;
@@ -36,7 +36,7 @@ pub struct LastLayerSettings {
 /// intervention metrics compare with the additive filters.
 ///
 /// Like [`crate::CbfOnV`], whose only barrier is V, it only drives V up towards 0 from a state
-/// with V < 0 and can collide from there (MATH-NOTES, "Filters"); it keeps the certified decay
+/// with V < 0 and can collide from there (docs/math.md, "Which filter is safe from V < 0"); it keeps the certified decay
 /// exactly where the stacked filter (which adds CBF-on-h) does not. `docs/paper/node_filters.md`
 /// compares them on JShape.
 pub struct LastLayerFilter<'a, const N: usize, V, S> {
@@ -169,7 +169,22 @@ where
         let f = terms.velocity;
         let (vl, grad_vl) = (terms.lyapunov, terms.lyapunov_gradient);
         let alpha_l = node.certificate().decay_rate();
+        let finite_terms = all_finite(&unconstrained)
+            && all_finite(&f)
+            && vl.is_finite()
+            && all_finite(&grad_vl)
+            && phi.iter().all(|p| p.is_finite());
+        if !finite_terms {
+            return Err(Error::NotFinite {
+                what: "the Neural ODE's velocity, V_L or last-layer features at x",
+            });
+        }
         let v = self.value.evaluate(x)?;
+        if !(v.value.is_finite() && all_finite(&v.gradient)) {
+            return Err(Error::NotFinite {
+                what: "V(x) or grad V(x)",
+            });
+        }
         // Rows on dtheta: x_dot = f^ + s dtheta phi.
         let rows = [
             // node-cbf: grad V . (f^ + s dtheta phi) + alpha_V V >= 0.
@@ -226,6 +241,12 @@ where
                 ),
             },
         };
+        let safety = self.safety.value(x);
+        if !(all_finite(&command) && safety.is_finite()) {
+            return Err(Error::NotFinite {
+                what: "last-layer command or h(x)",
+            });
+        }
         Ok(FilterOutcome {
             command,
             nominal: f,
@@ -233,7 +254,7 @@ where
             slack: 0.0,
             status,
             value: Some(v.value),
-            safety: self.safety.value(x),
+            safety,
         })
     }
 }

@@ -47,7 +47,7 @@ mod last_layer;
 mod modulation;
 mod qp;
 
-pub use clarabel_qp::ClarabelQp;
+pub use clarabel_qp::{ClarabelQp, MAX_CLARABEL_ROWS};
 pub use error::Error;
 pub use filters::{
     lyapunov_slack_rows, CbfOnH, CbfOnHSettings, CbfOnV, CbfOnVSettings, Fallback, FilterOutcome,

@@ -1,8 +1,8 @@
 //! The reference-direction modulation baseline (Huber et al.; paper, Sec. "Modulation").
 
-use crate::filters::{check_state, FilterOutcome, FilterStatus, SafetyFilter};
+use crate::filters::{check_state, nominal_velocity, FilterOutcome, FilterStatus, SafetyFilter};
 use crate::Error;
-use ds_models::DynamicalSystem;
+use ds_models::{all_finite, DynamicalSystem};
 use geometry::{ModulationGeometry, SafetyFunction};
 use nalgebra::{SMatrix, SVector};
 
@@ -10,7 +10,7 @@ use nalgebra::{SMatrix, SVector};
 ///
 /// The names follow the reference library's `tail_effect` flag: [`TailEffect::Present`] is
 /// `tail_effect=True` (modulate everywhere), [`TailEffect::Removed`] is `tail_effect=False`, the
-/// "tail-effect rule" of MATH-NOTES: where f . n > 0 the radial eigenvalue is 1 (the tangential
+/// "tail-effect rule" of docs/math.md ("Modulation"): where f . n > 0 the radial eigenvalue is 1 (the tangential
 /// stretch stays).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum TailEffect {
@@ -28,7 +28,7 @@ pub struct ModulationSettings {
 }
 
 /// x_dot = M(x) f(x) with M = E D E^-1 per obstacle (paper, Sec. "Modulation"), in the convention
-/// of the public reference library (MATH-NOTES, "Modulation"; checked against its 80 points):
+/// of the public reference library (docs/math.md, "Modulation"; checked against its 80 points):
 /// E = [r, e_1, ..., e_{N-1}] with r the reference direction (towards the reference point) and e
 /// an orthonormal basis of the tangent space of the normal n (in 2-D, e = n rotated +90 degrees);
 /// D = diag(1 - w/Gamma, 1 + w/Gamma, ...) with Gamma clamped at 1 inside the obstacle (so the
@@ -57,32 +57,30 @@ impl<D, O> ModulationFilter<D, O> {
     }
 }
 
-/// An orthonormal basis of the tangent space of the unit normal n, as the columns 1..N of E.
+/// An orthonormal basis of the tangent space of the unit normal n, as the columns 1..N of E, in
+/// any dimension: in 2-D n rotated +90 degrees, otherwise Gram-Schmidt on the coordinate axes
+/// (the N - 1 axes least aligned with n always suffice).
 fn tangent_basis<const N: usize>(n: &SVector<f64, N>, e: &mut SMatrix<f64, N, N>) {
     if N == 2 {
         e[(0, 1)] = -n[1];
         e[(1, 1)] = n[0];
         return;
     }
-    let mut col = 1;
-    let mut basis = [SVector::<f64, N>::zeros(); 8];
-    let dim = N.min(8);
-    basis[0] = *n;
-    let mut found = 1;
+    let mut found = 0;
     for axis in 0..N {
-        if found == dim {
+        if found + 1 == N {
             break;
         }
         let mut v = SVector::<f64, N>::zeros();
         v[axis] = 1.0;
-        for b in &basis[..found] {
+        v -= n * n.dot(&v);
+        for j in 1..=found {
+            let b = e.column(j).into_owned();
             v -= b * b.dot(&v);
         }
         let norm = v.norm();
         if norm > 1e-8 {
-            basis[found] = v / norm;
-            e.set_column(col, &basis[found]);
-            col += 1;
+            e.set_column(found + 1, &(v / norm));
             found += 1;
         }
     }
@@ -95,20 +93,30 @@ impl<D, O> ModulationFilter<D, O> {
     }
 }
 
-/// M(x) f: the velocity `f` at x modulated around `obstacles` (see [`ModulationFilter`]).
+/// M(x) f: the velocity `f` at x modulated around `obstacles` (see [`ModulationFilter`]); NaN if a
+/// Gamma is NaN.
 pub fn modulate<const N: usize, O: ModulationGeometry<N>>(
     obstacles: &[O],
     tail_effect: TailEffect,
     x: &SVector<f64, N>,
     f: &SVector<f64, N>,
 ) -> SVector<f64, N> {
+    // Gamma clamped at 1 inside; NaN stays NaN (f64::max would drop it and modulate as if on
+    // the boundary).
+    let clamped = |g: f64| if g.is_nan() { g } else { g.max(1.0) };
     let mut v = *f;
     for (k, obstacle) in obstacles.iter().enumerate() {
-        let gamma_k = obstacle.gamma(x).max(1.0);
+        let gamma_k = clamped(obstacle.gamma(x));
+        if gamma_k.is_nan() {
+            return SVector::from_element(f64::NAN);
+        }
         let mut weight = 1.0;
         for (i, other) in obstacles.iter().enumerate() {
             if i != k {
-                let (a, b) = (gamma_k - 1.0, other.gamma(x).max(1.0) - 1.0);
+                let (a, b) = (gamma_k - 1.0, clamped(other.gamma(x)) - 1.0);
+                if b.is_nan() {
+                    return SVector::from_element(f64::NAN);
+                }
                 weight *= if a + b > 0.0 { b / (a + b) } else { 0.5 };
             }
         }
@@ -145,14 +153,29 @@ where
 {
     fn filter(&self, x: &SVector<f64, N>) -> Result<FilterOutcome<N>, Error> {
         check_state(x)?;
-        let f = self.ds.velocity(x);
+        let f = nominal_velocity(&self.ds, x)?;
         let command = modulate(&self.obstacles, self.settings.tail_effect, x, &f);
         let correction = command - f;
+        if !all_finite(&command) {
+            return Err(Error::NotFinite {
+                what: "modulated command (Gamma, normal or reference direction)",
+            });
+        }
+        // NaN-propagating minimum: an obstacle whose h cannot be computed is not dropped.
         let safety = self
             .obstacles
             .iter()
             .map(|o| o.value(x))
-            .fold(f64::INFINITY, f64::min);
+            .fold(f64::INFINITY, |m, h| {
+                if m.is_nan() || h.is_nan() {
+                    f64::NAN
+                } else {
+                    m.min(h)
+                }
+            });
+        if !safety.is_finite() {
+            return Err(Error::NotFinite { what: "h(x)" });
+        }
         Ok(FilterOutcome {
             command,
             nominal: f,

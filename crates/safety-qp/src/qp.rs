@@ -9,6 +9,7 @@
 //!   KKT conditions;
 //! - any number: [`crate::ClarabelQp`], Clarabel's interior point method set up once.
 
+use ds_models::all_finite;
 use nalgebra::SVector;
 
 /// The most constraints [`solve_small`] takes (2^4 active sets).
@@ -78,11 +79,22 @@ pub struct QpSolution<const N: usize> {
     pub active: usize,
 }
 
+impl<const N: usize> Constraint<N> {
+    /// Whether every coefficient is finite (a NaN row would compare as satisfied).
+    #[inline]
+    pub fn is_finite(&self) -> bool {
+        all_finite(&self.normal) && self.slack.is_finite() && self.bound.is_finite()
+    }
+}
+
 /// The exact minimum-norm correction for one constraint normal . u >= bound:
-/// u = max(0, bound) / ||normal||^2 normal (MATH-NOTES, "Filters"). `None` when the constraint
-/// cannot be met (zero normal and positive bound).
+/// u = max(0, bound) / ||normal||^2 normal (docs/math.md, "Which filter is safe from V < 0").
+/// `None` when the constraint cannot be met (zero normal and positive bound) or is not finite.
 #[inline]
 pub fn project_one<const N: usize>(c: &Constraint<N>) -> Option<QpSolution<N>> {
+    if !c.is_finite() {
+        return None;
+    }
     if c.bound <= 0.0 {
         return Some(QpSolution {
             correction: SVector::zeros(),
@@ -107,13 +119,17 @@ pub fn project_one<const N: usize>(c: &Constraint<N>) -> Option<QpSolution<N>> {
 /// `slack_weight` w > 0 enables the slack variable delta (then add the row delta >= 0 yourself if
 /// it must be non-negative); `None` fixes delta = 0.
 ///
-/// Returns `None` when the rows are infeasible (or more than [`MAX_ROWS`] are given).
+/// Returns `None` when the rows are infeasible, more than [`MAX_ROWS`] are given, a row is not
+/// finite or the slack weight is not finite and positive (docs/math.md, "Non-finite values").
 pub fn solve_small<const N: usize>(
     rows: &[Constraint<N>],
     slack_weight: Option<f64>,
 ) -> Option<QpSolution<N>> {
     let m = rows.len();
-    if m > MAX_ROWS {
+    if m > MAX_ROWS
+        || !rows.iter().all(Constraint::is_finite)
+        || slack_weight.is_some_and(|w| !(w.is_finite() && w > 0.0))
+    {
         return None;
     }
     // H^-1 on the slack coordinate: 1 / (2 w); 0 freezes delta.

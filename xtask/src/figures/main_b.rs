@@ -233,7 +233,7 @@ pub fn make(ctx: &mut super::Context<'_>) -> Result<Produced> {
         (parameters, ValueNetwork::new(value)?)
     };
     let ds = StableNode::<2>::new(parameters)?;
-    let reproduction = evaluate(&ds, &demos, dt, 1e-3);
+    let reproduction = evaluate(&ds, &demos, dt, 1e-3)?;
     let ball = obstacle()?;
     let exact = RolloutValue::new(&ds, ball, exact_settings())?;
     let learned = LearnedValue::new(network);

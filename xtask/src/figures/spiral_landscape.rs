@@ -60,6 +60,8 @@ pub fn write(ctx: &mut super::Context<'_>, n: usize) -> Result<Produced> {
             "cap": format!("{:?}", settings.cap),
             "grid_intervals": settings.grid_intervals,
             "time_tolerance": settings.time_tolerance,
+            "value_tolerance": settings.value_tolerance,
+            "max_refinements": settings.max_refinements,
         },
         "grid": {"x_min": g.x_min, "x_max": g.x_max, "y_min": g.y_min, "y_max": g.y_max, "nx": g.nx, "ny": g.ny},
     });

@@ -211,7 +211,7 @@ fn rollout_value_on_the_learned_lpvds_matches_an_independent_integration() {
         "{unsafe_starts}"
     );
 
-    // The control-loop setting of the benchmark (rtol 1e-5, 2 dense samples per step, full error
+    // The control-loop setting of the benchmark (rtol 1e-5, 1 dense sample per step, full error
     // control) against the tight one on the same states.
     let fast = RolloutValue::new(
         &ds,
@@ -219,7 +219,7 @@ fn rollout_value_on_the_learned_lpvds_matches_an_independent_integration() {
         RolloutSettings {
             relative_tolerance: 1e-5,
             absolute_tolerance: 1e-8,
-            samples_per_step: 2,
+            samples_per_step: 1,
             ..settings
         },
     )

@@ -60,7 +60,13 @@ impl<const N: usize> NodeLyapunov<N> {
         (v, grad)
     }
 
+    /// (x - x*) / s; a non-finite state becomes NaN throughout, so that every network pass
+    /// answers NaN there (tanh and softplus would otherwise saturate an infinity into a finite,
+    /// wrong number).
     fn normalise(&self, x: &SVector<f64, N>) -> [f64; N] {
+        if !crate::all_finite(x) {
+            return [f64::NAN; N];
+        }
         let mut xt = [0.0; N];
         for k in 0..N {
             xt[k] = (x[k] - self.attractor[k]) / self.scale;
@@ -80,54 +86,39 @@ impl<const N: usize> LyapunovFunction<N> for NodeLyapunov<N> {
         (v, SVector::from(g) / self.scale)
     }
 
-    /// In 2-D: 720 samples of the circle, the best three refined by golden-section search, the
-    /// smallest kept and lowered by a relative 1e-9. In other dimensions the quadratic bound
-    /// eps r^2 / s^2 (valid, more conservative).
+    /// A certified lower bound (docs/math.md, "Terminal level of a learned V_L"). V_L is convex
+    /// (an ICNN with U_k >= 0 and softplus, through the convex non-decreasing smoothed ReLU, plus
+    /// eps ||x~||^2), so at every sample p of the circle the tangent plane lies below it: for y
+    /// within the chord c = 2 r sin(pi / (2n)) of p, V_L(y) is at least
+    /// V_L(p) - ||grad V_L(p)|| c. The n = 720 equally spaced samples leave no point of the
+    /// circle farther than c from one of them, so the smallest of these tangent bounds is a lower
+    /// bound of min V_L on the circle. Never below the quadratic bound eps r^2 / s^2, which is
+    /// the answer in other dimensions. Lowered by a relative 1e-9 for the rounding of V_L; NaN
+    /// (a network that overflows) gives the quadratic bound.
     fn sphere_minimum(&self, radius: f64) -> f64 {
         let quadratic = self.epsilon * (radius / self.scale).powi(2);
         if N != 2 {
             return quadratic;
         }
-        let at = |theta: f64| {
+        let n = 720;
+        let chord = 2.0 * radius * (std::f64::consts::PI / (2 * n) as f64).sin();
+        let mut bound = f64::INFINITY;
+        let mut finite = true;
+        for i in 0..n {
+            let theta = std::f64::consts::TAU * i as f64 / n as f64;
             let mut x = self.attractor;
             x[0] += radius * theta.cos();
             x[1] += radius * theta.sin();
-            self.value_and_gradient(&x).0
-        };
-        let n = 720;
-        let step = std::f64::consts::TAU / n as f64;
-        let mut samples: Vec<(f64, f64)> = (0..n)
-            .map(|i| {
-                let t = i as f64 * step;
-                (at(t), t)
-            })
-            .collect();
-        samples.sort_by(|a, b| a.0.total_cmp(&b.0));
-        let golden = 0.5 * (5f64.sqrt() - 1.0);
-        let mut best = samples[0].0;
-        for &(_, t) in samples.iter().take(3) {
-            let (mut a, mut b) = (t - step, t + step);
-            let mut c = b - golden * (b - a);
-            let mut d = a + golden * (b - a);
-            let (mut fc, mut fd) = (at(c), at(d));
-            for _ in 0..60 {
-                if fc < fd {
-                    b = d;
-                    d = c;
-                    fd = fc;
-                    c = b - golden * (b - a);
-                    fc = at(c);
-                } else {
-                    a = c;
-                    c = d;
-                    fc = fd;
-                    d = a + golden * (b - a);
-                    fd = at(d);
-                }
-            }
-            best = best.min(fc).min(fd);
+            let (v, g) = self.value_and_gradient(&x);
+            let tangent_bound = v - g.norm() * chord;
+            finite &= tangent_bound.is_finite();
+            bound = bound.min(tangent_bound);
         }
-        (best * (1.0 - 1e-9)).max(quadratic * (1.0 - 1e-9))
+        if finite {
+            (bound * (1.0 - 1e-9)).max(quadratic * (1.0 - 1e-9))
+        } else {
+            quadratic * (1.0 - 1e-9)
+        }
     }
 }
 
@@ -327,10 +318,7 @@ impl<const N: usize> DynamicalSystem<N> for StableNode<N> {
     fn velocity_and_jacobian(&self, x: &SVector<f64, N>) -> (SVector<f64, N>, SMatrix<f64, N, N>) {
         let xt = self.normalise(x);
         let s = self.parameters.scale;
-        let mut dual = [super::Dual::<N>::constant(0.0); N];
-        for k in 0..N {
-            dual[k] = super::Dual::variable(xt[k], k);
-        }
+        let dual = super::Dual::<N>::variables(&xt);
         let f = self.velocity_normalised(&dual);
         // d f / dx = s (d f~ / d x~) (1 / s).
         let velocity = SVector::from_fn(|i, _| f[i].value * s);

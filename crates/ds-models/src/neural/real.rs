@@ -48,11 +48,23 @@ pub struct Dual<const N: usize> {
 }
 
 impl<const N: usize> Dual<N> {
-    /// The k-th input variable (tangent e_k).
-    pub fn variable(value: f64, k: usize) -> Self {
+    /// The k-th input variable (tangent e_k); `None` when k >= N (there is no such direction).
+    pub fn variable(value: f64, k: usize) -> Option<Self> {
         let mut tangent = [0.0; N];
-        tangent[k] = 1.0;
-        Self { value, tangent }
+        *tangent.get_mut(k)? = 1.0;
+        Some(Self { value, tangent })
+    }
+
+    /// The N input variables x_0..x_{N-1}, each with its unit tangent.
+    pub fn variables(values: &[f64; N]) -> [Self; N] {
+        std::array::from_fn(|k| {
+            let mut tangent = [0.0; N];
+            tangent[k] = 1.0;
+            Self {
+                value: values[k],
+                tangent,
+            }
+        })
     }
 }
 

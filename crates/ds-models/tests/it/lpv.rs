@@ -28,7 +28,7 @@ fn jacobian_and_posteriors_are_consistent() {
     let mut gamma = [0.0; 2];
     for _ in 0..500 {
         let x = Vector2::new(rng.random_range(-0.2..0.2), rng.random_range(-0.2..0.2));
-        ds.posteriors(&x, &mut gamma);
+        ds.posteriors(&x, &mut gamma).unwrap();
         assert!((gamma.iter().sum::<f64>() - 1.0).abs() < 1e-12 && gamma.iter().all(|g| *g >= 0.0));
         let e = x - ds.attractor();
         let direct =
@@ -85,7 +85,10 @@ fn bad_parameters_are_rejected() {
     assert!(matches!(LpvDs::new(p), Err(Error::ComponentCount { .. })));
     let mut p = parameters();
     p.priors = vec![0.5, 0.6];
-    assert!(matches!(LpvDs::new(p), Err(Error::NotPositive { .. })));
+    assert!(matches!(
+        LpvDs::new(p),
+        Err(Error::PriorsNotNormalised { .. })
+    ));
     let mut p = parameters();
     p.covariances[0] = Matrix2::new(1e-4, 0.0, 0.0, -1e-4);
     assert!(matches!(

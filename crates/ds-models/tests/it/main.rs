@@ -2,6 +2,7 @@
 //! their defining inequalities, and rejection of bad input.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+mod bad_input;
 mod lpv;
 mod neural;
 
@@ -81,10 +82,18 @@ fn sampled_flow_equals_pointwise_flow() {
     for ds in [&non_normal() as &dyn Flow<2>, &spiral() as &dyn Flow<2>] {
         let x = Vector2::new(2.0, -1.5);
         let mut worst: f64 = 0.0;
+        let mut visited = 0;
         ds.sample_flow(&x, 0.05, 200, &mut |k, y| {
             worst = worst.max((y - ds.flow(&x, k as f64 * 0.05)).norm());
+            visited += 1;
+            if k == 149 {
+                std::ops::ControlFlow::Break(())
+            } else {
+                std::ops::ControlFlow::Continue(())
+            }
         });
         assert!(worst < 1e-12, "{worst}");
+        assert_eq!(visited, 150, "the visit stops where it breaks");
     }
 }
 

@@ -101,7 +101,7 @@ fn gradient_matches_finite_differences() {
 #[test]
 fn dropping_the_horizon_end_term_is_wrong() {
     // The paper's gradient S^T grad h alone, at a horizon-end minimiser, is off by
-    // (grad h . f) grad T: check the exact one is right and the difference is large (MATH-NOTES).
+    // (grad h . f) grad T: check the exact one is right and the difference is large (docs/math.md, "Gradient of V").
     let (_, ds, ball) = systems().swap_remove(1); // f = -x
     let v = closed_form(ds.as_ref(), ball, HorizonRule::PaperTfin, HorizonCap::Off);
     let x = V2::new(-2.0, -1.0); // heads to the origin, away from the obstacle beyond it

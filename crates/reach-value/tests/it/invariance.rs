@@ -2,16 +2,17 @@
 
 use crate::common::*;
 use ds_models::Flow;
-use geometry::SafetyFunction;
+use geometry::Ball;
 use proptest::prelude::*;
 use rand::{rngs::SmallRng, SeedableRng};
 use reach_value::{HorizonCap, HorizonRule, ValueFunction};
 
-/// min of h along the closed-form flow over [0, 40 s] sampled every 2 ms.
-fn long_minimum(ds: &dyn Flow<2>, h: &dyn SafetyFunction<2>, x: &V2) -> f64 {
-    let mut min = f64::INFINITY;
-    ds.sample_flow(x, 2e-3, 20_000, &mut |_, y| min = min.min(h.value(y)));
-    min
+/// The infinite-horizon minimum of h along the rollout, from an independent RK4 integration.
+fn long_minimum(ds: &dyn Flow<2>, h: &Ball<2>, x: &V2) -> f64 {
+    let a = ds.jacobian(&V2::zeros());
+    let c = ds.certificate();
+    let p = *c.lyapunov_matrix().unwrap();
+    linear_reference(&a, &p, c.c1(), c.decay_rate(), None, h, x)
 }
 
 #[test]
@@ -28,8 +29,8 @@ fn proposition_1_safe_set_is_exactly_the_nominally_safe_states() {
         for _ in 0..5000 {
             let x = random_state(&mut rng);
             let value = v.evaluate(&x).unwrap().value;
-            if value.abs() < 1e-4 {
-                continue; // within the sampling resolution of the long rollout
+            if value.abs() < 1e-6 {
+                continue; // within the accuracy of the reference
             }
             let m = long_minimum(ds.as_ref(), &ball, &x);
             if value >= 0.0 {
@@ -43,12 +44,8 @@ fn proposition_1_safe_set_is_exactly_the_nominally_safe_states() {
                     m < 0.0,
                     "{name}: V = {value} but the rollout stays at h >= {m} from {x:?}"
                 );
-                // And V is that minimum (no cap below zero): the sampled minimum lies above the
-                // true one, within the sampling resolution.
-                assert!(
-                    m >= value - 1e-12 && m - value < 1e-2,
-                    "{name}: {m} vs {value}"
-                );
+                // And V is that minimum (no cap below zero), to the reference's accuracy.
+                assert!((m - value).abs() < 1e-6, "{name}: {m} vs {value}");
                 unsafe_ += 1;
             }
         }
@@ -95,7 +92,7 @@ proptest! {
 
 #[test]
 fn the_papers_horizon_is_not_time_consistent_for_a_non_normal_a() {
-    // MATH-NOTES: with P != I, Eq. (tfin) lets V change along a nominally safe trajectory. Search
+    // docs/math.md, "Horizon": with P != I, Eq. (tfin) lets V change along a nominally safe trajectory. Search
     // a fixed sample for the largest drop of V along the flow without cap.
     // The effect is of the size of eta, so take a large one.
     let (_, ds, ball) = systems().swap_remove(2);

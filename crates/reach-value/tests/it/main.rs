@@ -3,9 +3,11 @@
 //! tie-break, the softmin bound, and rejection of bad input.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+mod bad_input;
 mod common;
 mod gradient;
 mod invariance;
 mod neural;
 mod settings;
+mod soundness;
 mod value;

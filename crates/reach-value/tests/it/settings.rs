@@ -40,7 +40,11 @@ fn constructors_reject_bad_settings() {
     };
     assert!(matches!(
         ClosedFormValue::new(ds(), ball(), zero_grid),
-        Err(Error::NotPositive { .. })
+        Err(Error::OutOfRange {
+            what: "grid_intervals",
+            value: 0,
+            ..
+        })
     ));
     let bad_tie = ClosedFormSettings {
         tie_tolerance: -1.0,
@@ -72,7 +76,11 @@ fn constructors_reject_bad_settings() {
     };
     assert!(matches!(
         RolloutValue::new(ds(), ball(), no_samples),
-        Err(Error::NotPositive { .. })
+        Err(Error::OutOfRange {
+            what: "samples_per_step",
+            value: 0,
+            ..
+        })
     ));
     let one_sample = SoftminSettings {
         horizon: Horizon::default(),
@@ -81,7 +89,11 @@ fn constructors_reject_bad_settings() {
     };
     assert!(matches!(
         SoftminValue::new(ds(), ball(), one_sample),
-        Err(Error::NotPositive { .. })
+        Err(Error::OutOfRange {
+            what: "samples",
+            value: 1,
+            ..
+        })
     ));
     let flat = SoftminSettings {
         horizon: Horizon::default(),

@@ -97,13 +97,16 @@ fn sharp_minimum_between_grid_points_is_found() {
 }
 
 #[test]
-fn softmin_brackets_the_sampled_minimum_and_has_exact_gradient() {
+fn softmin_is_a_lower_bound_of_the_continuous_minimum_with_exact_gradient() {
     let mut w = [0.0; 4];
     let s = softmin(&[1.0, 0.5, 2.0, 0.5], 10.0, &mut w).unwrap();
     assert!(s.value <= 0.5 && s.value >= 0.5 - 4f64.ln() / 10.0);
     assert!((w.iter().sum::<f64>() - 1.0).abs() < 1e-15 && w[1] == w[3]);
     assert!(softmin(&[], 1.0, &mut []).is_none());
     assert!(softmin(&[1.0], 0.0, &mut [0.0]).is_none());
+    assert!(softmin(&[1.0], f64::INFINITY, &mut [0.0]).is_none());
+    assert!(softmin(&[1.0, f64::NAN], 1.0, &mut [0.0; 2]).is_none());
+    assert!(softmin(&[f64::INFINITY; 2], 1.0, &mut [0.0; 2]).is_none());
 
     for (name, ds, ball) in systems() {
         let settings = SoftminSettings {
@@ -116,22 +119,69 @@ fn softmin_brackets_the_sampled_minimum_and_has_exact_gradient() {
         for _ in 0..200 {
             let x = random_state(&mut rng);
             let s = v.evaluate(&x).unwrap();
-            // Against the sampled minimum computed here from the flow.
+            let b = v.bracket(&x).unwrap();
+            // Against the sampled minimum computed here from the flow, and the continuous one
+            // from an independent fine integration.
             let t = s.horizon;
             let sampled = (0..200)
                 .map(|k| ball.value(&ds.flow(&x, t * k as f64 / 199.0)))
                 .fold(f64::INFINITY, f64::min);
+            let continuous = reference_minimum(ds.as_ref(), &ball, &x, t);
+            assert!((b.sampled - sampled).abs() < 1e-12, "{name}");
             assert!(
-                s.value <= sampled + 1e-12 && s.value >= sampled - v.error_bound() - 1e-12,
+                b.softmin <= sampled + 1e-12 && b.softmin >= sampled - v.error_bound() - 1e-12,
                 "{name}"
             );
-            let fd = crate::gradient::fd(&v, &x, 1e-6);
+            assert!(
+                b.lower_bound <= continuous + 1e-9,
+                "{name}: bound above the minimum"
+            );
+            assert!(
+                s.value <= b.lower_bound + 1e-12 && s.value == b.softmin - b.gap,
+                "{name}: V is not below the certified bound"
+            );
+            // The gap is the path's travel between samples at most: speed bound times spacing.
+            assert!(
+                b.gap <= 3.0 * (x.norm() * 4.0) * t / 199.0,
+                "{name}: gap {}",
+                b.gap
+            );
+            // The gradient is that of the softmin term.
+            let step = 1e-6;
+            let fd = nalgebra::Vector2::from_fn(|i, _| {
+                let mut e = V2::zeros();
+                e[i] = step;
+                (v.bracket(&(x + e)).unwrap().softmin - v.bracket(&(x - e)).unwrap().softmin)
+                    / (2.0 * step)
+            });
             assert!(
                 (s.gradient - fd).norm() < 1e-5 * (1.0 + fd.norm()),
                 "{name} at {x:?}"
             );
         }
     }
+}
+
+#[test]
+fn a_small_obstacle_between_softmin_samples_is_not_read_as_safe() {
+    // f = -x from (4, 0) passes through a 5 cm ball at (2, 0) in 0.05 s of a 6 s horizon: with
+    // 20 samples (0.3 s apart) the samples all miss it, and the paper's softmin reads safe.
+    let ds = LinearDs::new(-Matrix2::identity(), V2::zeros()).unwrap();
+    let ball = Ball::new(V2::new(2.3, 0.0), 0.05).unwrap();
+    let v = SoftminValue::new(
+        &ds,
+        ball,
+        SoftminSettings {
+            horizon: closed_form_settings(HorizonRule::LyapunovLevel, HorizonCap::Off).horizon,
+            samples: 20,
+            sharpness: 100.0,
+        },
+    )
+    .unwrap();
+    let x = V2::new(4.0, 0.0);
+    let b = v.bracket(&x).unwrap();
+    assert!(b.softmin > 0.0, "the samples miss the ball: {b:?}");
+    assert!(v.evaluate(&x).unwrap().value < 0.0 && b.lower_bound < 0.0);
 }
 
 #[test]

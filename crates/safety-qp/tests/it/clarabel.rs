@@ -66,8 +66,15 @@ fn clarabel_allocations_per_solve_are_measured() {
 fn clarabel_set_up_rejects_bad_input() {
     assert!(matches!(
         ClarabelQp::<2>::new(0, None),
-        Err(Error::NotPositive { .. })
+        Err(Error::RowCount { found: 0, .. })
     ));
+    // A huge row count is refused before anything is allocated.
+    for rows in [safety_qp::MAX_CLARABEL_ROWS + 1, 1 << 33, usize::MAX] {
+        assert!(matches!(
+            ClarabelQp::<2>::new(rows, None),
+            Err(Error::RowCount { found, .. }) if found == rows
+        ));
+    }
     assert!(matches!(
         ClarabelQp::<2>::new(2, Some(0.0)),
         Err(Error::NotPositive { .. })
@@ -79,7 +86,11 @@ fn clarabel_set_up_rejects_bad_input() {
     let mut s = ClarabelQp::<2>::new(2, None).unwrap();
     assert!(matches!(
         s.solve(&[]),
-        Err(Error::TooManyConstraints { .. })
+        Err(Error::RowCount {
+            expected: 2,
+            found: 0,
+            ..
+        })
     ));
     assert!(solve_small(
         &[Constraint {

@@ -162,7 +162,33 @@ fn weight_space_projection_equals_the_velocity_space_qp() {
     }
     assert!(corrected > 100, "{corrected}");
     // The CLF and CBF rows do conflict at some states (the fallback keeps node-cbf).
-    assert!(infeasible < 2000);
+    assert_eq!(infeasible, 0);
+}
+
+#[test]
+fn conflicting_rows_keep_node_cbf() {
+    // V = 10 (||x - x*|| - 5 cm) < 0 near the attractor: raising V means moving away from x*,
+    // which the CLF row forbids. The rows conflict, and the priority fallback keeps node-cbf.
+    let ds = node();
+    let value = Distance {
+        centre: *ds.attractor(),
+        radius: 0.05,
+        scale: 10.0,
+    };
+    let ball = Ball::new(Vector2::new(0.009, -0.0195), 0.0025).unwrap();
+    let filter = LastLayerFilter::new(&ds, &value, ball, SETTINGS).unwrap();
+    let mut conflicts = 0;
+    for x in states(400) {
+        let tick = filter.filter(&x).unwrap();
+        let v = value.evaluate(&x).unwrap();
+        if let FilterStatus::Infeasible { fallback } = tick.status {
+            conflicts += 1;
+            assert_eq!(fallback, safety_qp::Fallback::Priority { kept: 1 });
+            let margin = v.gradient.dot(&tick.command) + v.value;
+            assert!(margin >= -1e-9 * (1.0 + v.gradient.norm() * tick.command.norm()));
+        }
+    }
+    assert!(conflicts > 100, "{conflicts}");
 }
 
 #[test]

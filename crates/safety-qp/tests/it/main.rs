@@ -5,6 +5,7 @@
 
 mod alloc;
 mod clarabel;
+mod control_path;
 mod filters;
 mod last_layer;
 mod modulation;
