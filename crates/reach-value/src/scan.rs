@@ -103,6 +103,13 @@ impl<const N: usize> Tracker<N> {
     ) -> Result<ValueSample<N>, Error> {
         let mut sample = self.attained(horizon, cap)?;
         if search.floor < sample.value - search.tolerance {
+            if !search.floor.is_finite() {
+                // An interval left uncertified whose ball bound is not finite either (a safety
+                // function answering NaN there): no lower bound is known, so no value.
+                return Err(Error::NotFinite {
+                    what: "lower bound of h over an interval the search could not certify",
+                });
+            }
             sample.value = search.floor;
             sample.minimiser.kind = MinimiserKind::Bound;
         }

@@ -75,6 +75,24 @@ impl SafetyFunction<2> for Faulty {
     }
 }
 
+/// A ball that offers no bound the search could use away from the attractor: no curvature
+/// bound anywhere and a NaN ball bound beyond 0.5 from the origin.
+#[derive(Clone, Copy, Debug)]
+struct Unbounded(Ball<2>);
+
+impl SafetyFunction<2> for Unbounded {
+    fn evaluate(&self, x: &V2) -> SafetyValue<2> {
+        self.0.evaluate(x)
+    }
+    fn lower_bound_on_ball(&self, centre: &V2, radius: f64) -> f64 {
+        if centre.norm() > 0.5 {
+            f64::NAN
+        } else {
+            self.0.lower_bound_on_ball(centre, radius)
+        }
+    }
+}
+
 /// A valid result is finite everywhere it is read (a learned value has no horizon: NaN, as
 /// documented).
 fn finite<const N: usize>(s: &ValueSample<N>) -> bool {
@@ -267,6 +285,27 @@ fn every_reproduced_case_now_holds() {
             );
         }
     }
+}
+
+#[test]
+fn a_search_without_any_bound_is_an_error_not_a_value() {
+    // Nothing certifies an interval: the search refines to its limits, finds no lower bound and
+    // answers an error rather than the (attained, maybe too high) best value.
+    let shape = Unbounded(Ball::new(V2::new(0.0, -1.0), 0.3).unwrap());
+    for settings in [
+        ClosedFormSettings::default(),
+        ClosedFormSettings {
+            max_refinements: 0,
+            ..ClosedFormSettings::default()
+        },
+    ] {
+        let cf = ClosedFormValue::new(spiral(), shape, settings).unwrap();
+        let r = cf.evaluate(&V2::new(2.5, 0.0));
+        assert!(matches!(r, Err(Error::NotFinite { .. })), "{r:?}");
+    }
+    let ro = RolloutValue::new(spiral(), shape, RolloutSettings::default()).unwrap();
+    let r = ro.evaluate(&V2::new(2.5, 0.0));
+    assert!(matches!(r, Err(Error::NotFinite { .. })), "{r:?}");
 }
 
 #[test]
