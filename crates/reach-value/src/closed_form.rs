@@ -393,3 +393,16 @@ impl<const N: usize, D: Flow<N>, S: SafetyFunction<N>> ValueFunction<N> for Clos
         tracker.finish(&horizon, self.cap, &search)
     }
 }
+
+impl<const N: usize, D: Flow<N>, S: SafetyFunction<N>> crate::ValueInputs<N>
+    for ClosedFormValue<D, S>
+{
+    type Ds = D;
+    type Safety = S;
+    fn ds(&self) -> &D {
+        &self.ds
+    }
+    fn safety(&self) -> &S {
+        &self.safety
+    }
+}

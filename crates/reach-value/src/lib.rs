@@ -147,6 +147,30 @@ impl<const N: usize, T: ValueFunction<N> + ?Sized> ValueFunction<N> for &T {
     }
 }
 
+/// The DS and the safety function a value function is built on. A filter takes both from the
+/// value function, so the f and h of its rows are always those of V (paper, Eq. qp-safety).
+pub trait ValueInputs<const N: usize> {
+    /// The DS f.
+    type Ds: DynamicalSystem<N>;
+    /// The safety function h.
+    type Safety: SafetyFunction<N>;
+    /// The DS whose rollout V follows.
+    fn ds(&self) -> &Self::Ds;
+    /// The safety function whose minimum along the rollout V is.
+    fn safety(&self) -> &Self::Safety;
+}
+
+impl<const N: usize, T: ValueInputs<N> + ?Sized> ValueInputs<N> for &T {
+    type Ds = T::Ds;
+    type Safety = T::Safety;
+    fn ds(&self) -> &Self::Ds {
+        (**self).ds()
+    }
+    fn safety(&self) -> &Self::Safety {
+        (**self).safety()
+    }
+}
+
 /// T(x) and grad T(x) must be finite: V_L(x) overflows far from the attractor, and such a state
 /// cannot be certified (docs/math.md, "Non-finite values").
 pub(crate) fn check_horizon<const N: usize>(horizon: &HorizonTime<N>) -> Result<(), Error> {

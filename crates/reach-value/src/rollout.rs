@@ -451,3 +451,16 @@ impl<const N: usize, D: DynamicalSystem<N>, S: SafetyFunction<N>> ValueFunction<
         tracker.finish(&horizon, self.cap, &search)
     }
 }
+
+impl<const N: usize, D: DynamicalSystem<N>, S: SafetyFunction<N>> crate::ValueInputs<N>
+    for RolloutValue<D, S>
+{
+    type Ds = D;
+    type Safety = S;
+    fn ds(&self) -> &D {
+        &self.ds
+    }
+    fn safety(&self) -> &S {
+        &self.safety
+    }
+}

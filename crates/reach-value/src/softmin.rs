@@ -244,3 +244,16 @@ impl<const N: usize, D: Flow<N>, S: SafetyFunction<N>> ValueFunction<N> for Soft
         Ok(self.compute(x, true)?.1)
     }
 }
+
+impl<const N: usize, D: Flow<N>, S: SafetyFunction<N>> crate::ValueInputs<N>
+    for SoftminValue<D, S>
+{
+    type Ds = D;
+    type Safety = S;
+    fn ds(&self) -> &D {
+        &self.ds
+    }
+    fn safety(&self) -> &S {
+        &self.safety
+    }
+}
