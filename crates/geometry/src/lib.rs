@@ -55,7 +55,8 @@
 //! r = r0 + a cos(k phi)), and parry-backed [`ConvexPolygon`], [`ConvexPolyhedron`],
 //! [`Cuboid`], [`Capsule`], [`Outline`] (2-D non-convex, exact inside and out) and
 //! [`OrientedMesh`] (3-D closed triangle mesh). Combinators: [`Union`] (hard min),
-//! [`SmoothUnion`] (softmin with its error bound) and [`Inflated`] (a safety margin).
+//! [`SmoothUnion`] (softmin with its error bound), [`Inflated`] (a safety margin) and
+//! [`Translated`] (a shape moved by an offset, for moving obstacles).
 //!
 //! # Examples
 //! ```
@@ -76,6 +77,7 @@ mod frame;
 mod modulation;
 mod parry_shapes;
 mod star;
+mod translated;
 mod union;
 
 pub use ball::Ball;
@@ -87,6 +89,7 @@ pub use parry_shapes::{
     MAX_MESH_TRIANGLES, MAX_OUTLINE_VERTICES,
 };
 pub use star::{Flower, StarShape};
+pub use translated::Translated;
 pub use union::{Inflated, SmoothUnion, Union};
 
 use nalgebra::SVector;
