@@ -1,5 +1,6 @@
 //! A shape moved by an offset, for obstacles that move (the paper's quasi-static use: the pose is
-//! updated at every control tick and V re-evaluated, with no rebuild).
+//! updated at every control tick and V re-evaluated, with no rebuild; docs/math.md, "Moving
+//! obstacles").
 
 use crate::finite::{
     all_finite, bound_with, check_point, curvature_with, evaluate_with, value_with,

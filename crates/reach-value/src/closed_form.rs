@@ -3,10 +3,10 @@
 use crate::scan::{bracketed_root, Candidate, Tracker};
 use crate::search::{certify, Path, Probe, Search};
 use crate::{
-    check_horizon, check_limit, check_search, check_state, validate_common, BoundHorizon, Error,
-    Horizon, HorizonCap, MinimiserKind, ValueFunction, ValueSample,
+    check_horizon, check_limit, check_search, check_state, eta_cap, validate_common, BoundHorizon,
+    Error, Horizon, HorizonCap, MinimiserKind, ValueFunction, ValueSample,
 };
-use ds_models::{all_finite, Flow};
+use ds_models::{all_finite, DynamicalSystem, Flow};
 use geometry::{SafetyFunction, SafetyValue};
 use nalgebra::{SMatrix, SVector};
 use std::ops::ControlFlow;
@@ -128,6 +128,28 @@ impl<D, S> ClosedFormValue<D, S> {
     /// The safety function.
     pub fn safety(&self) -> &S {
         &self.safety
+    }
+
+    /// Replaces the obstacle (a moving obstacle, in the paper's quasi-static use: its pose
+    /// updated at each control tick, e.g. a [`geometry::Translated`] shape moved, and V
+    /// re-evaluated, with no rebuild; docs/math.md, "Moving obstacles"). Re-checks Assumption 3 and recomputes the cap h_eta exactly
+    /// as [`Self::new`] does, so the value function afterwards equals one built with `safety`;
+    /// on error ([`Error::AttractorNotClear`]: the obstacle reaches into the eta-ball around
+    /// x*) the old obstacle stays. Allocates nothing (for a `Translated<Ball<N>, N>`, it copies
+    /// the shape).
+    pub fn set_safety<const N: usize>(&mut self, safety: S) -> Result<(), Error>
+    where
+        D: DynamicalSystem<N>,
+        S: SafetyFunction<N>,
+    {
+        self.cap = eta_cap(
+            &self.ds,
+            &safety,
+            self.settings.horizon.eta,
+            self.settings.cap,
+        )?;
+        self.safety = safety;
+        Ok(())
     }
 
     /// The settings.

@@ -22,6 +22,10 @@
 //! The gradient is exact, including the horizon-end term the paper's formula misses, with
 //! documented tie-breaks (see [`ValueFunction`]).
 //!
+//! Moving obstacles (docs/math.md, "Moving obstacles"): `set_safety` replaces the obstacle of a
+//! [`ClosedFormValue`] or [`RolloutValue`] (e.g. a `geometry::Translated` shape moved each
+//! control tick), re-checking Assumption 3 and the cap, with no rebuild.
+//!
 //! Sign convention: {V >= 0} is safe; V < 0 means the nominal rollout enters the obstacle.
 //! Invariants: pure maths (no I/O, clock or env); `evaluate` does not allocate and returns a typed
 //! error instead of panicking; the optional `landscape` feature is the only code that spawns
@@ -242,13 +246,27 @@ pub(crate) fn validate_common<const N: usize>(
     cap: HorizonCap,
 ) -> Result<(BoundHorizon, f64), Error> {
     let bound = horizon.bind(ds.certificate())?;
-    let clearance = safety.lower_bound_on_ball(ds.attractor(), horizon.eta);
+    let cap = eta_cap(ds, safety, horizon.eta, cap)?;
+    Ok((bound, cap))
+}
+
+/// Assumption 3 (the obstacle is clear of the eta-ball around x*: the safety function's lower
+/// bound of h there is positive, [`Error::AttractorNotClear`] otherwise) and the cap h_eta, that
+/// bound (docs/math.md, "The h_eta cap"; +infinity with [`HorizonCap::Off`]). The one check of a
+/// value function's obstacle, at construction and when the obstacle is replaced
+/// (`set_safety`, for moving obstacles).
+pub(crate) fn eta_cap<const N: usize>(
+    ds: &impl DynamicalSystem<N>,
+    safety: &impl SafetyFunction<N>,
+    eta: f64,
+    cap: HorizonCap,
+) -> Result<f64, Error> {
+    let clearance = safety.lower_bound_on_ball(ds.attractor(), eta);
     if clearance.is_nan() || clearance <= 0.0 {
         return Err(Error::AttractorNotClear { clearance });
     }
-    let cap = match cap {
+    Ok(match cap {
         HorizonCap::EtaBall => clearance,
         HorizonCap::Off => f64::INFINITY,
-    };
-    Ok((bound, cap))
+    })
 }

@@ -1,12 +1,13 @@
 //! Integration tests of reach-value: V against independent computations, grad V against finite
 //! differences, Proposition 1 by Monte Carlo, monotonicity along the nominal flow, the head-on
-//! tie-break, the softmin bound, and rejection of bad input.
+//! tie-break, the softmin bound, moved obstacles, and rejection of bad input.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 mod bad_input;
 mod common;
 mod gradient;
 mod invariance;
+mod moving;
 mod neural;
 mod settings;
 mod soundness;
