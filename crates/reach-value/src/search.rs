@@ -271,8 +271,11 @@ fn split<const N: usize>(a: &Probe<N>, b: &Probe<N>, bend: f64, threshold: f64) 
     } else {
         (b.t, -OVERSHOOT * reach(b.g, -b.d))
     };
-    if s.abs() > 1e-6 * w && s.abs() < w {
-        t + s
+    // t + s can round onto an end when s is within an ulp of w: the split must be strictly
+    // inside, or the interval would be given up uncertified.
+    let at = t + s;
+    if s.abs() > 1e-6 * w && at > a.t && at < b.t {
+        at
     } else {
         mid
     }
@@ -310,6 +313,40 @@ mod tests {
         // For g = t^2 - t (g'' = +2, minimum -1/4) the envelopes cross at t = 1/2 at -3/4.
         let bound = taylor_lower_bound(0.0, 0.0, -1.0, 1.0, 0.0, 1.0, 2.0);
         assert!((bound + 0.75).abs() < 1e-15);
+    }
+
+    /// A split whose one-sided reach lands within an ulp of the far end must still fall strictly
+    /// inside (found on a moving obstacle's relative path: the split point rounded onto b and
+    /// the interval was given up, V reported as a lower bound 1.5e-4 below the attained value).
+    #[test]
+    fn a_split_falls_strictly_inside_the_interval() {
+        let probe = |t: f64, g: f64, d: f64| Probe {
+            t,
+            g,
+            d,
+            y: nalgebra::Vector2::zeros(),
+            minimiser: false,
+        };
+        let a = probe(3.8001858727481657, -0.1668735666187897, 0.148390875611207);
+        let b = probe(3.9885604115374718, -0.10801578151505897, 0.6067848634527417);
+        let at = split(&a, &b, 10.27763640352744, -0.20267411353787876);
+        assert!(at > a.t && at < b.t, "{at}");
+        // Random intervals: always strictly inside.
+        let mut seed = 99u64;
+        let mut uniform = move || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for _ in 0..10_000 {
+            let t = 100.0 * uniform();
+            let a = probe(t, uniform() - 0.5, 2.0 * uniform() - 1.0);
+            let b = probe(t + uniform() + 1e-9, uniform() - 0.5, 2.0 * uniform() - 1.0);
+            let threshold = a.g.min(b.g) - uniform();
+            let at = split(&a, &b, 10.0 * uniform(), threshold);
+            assert!(at > a.t && at < b.t, "{a:?} {b:?}: {at}");
+        }
     }
 
     #[test]
