@@ -1,10 +1,11 @@
 //! V for a DS with a closed-form flow (paper, Sec. "Analytical DS").
 
+use crate::moving::{check_uncapped, Constant, Motion, Predictive, Static};
 use crate::scan::{bracketed_root, Candidate, Tracker};
 use crate::search::{certify, Path, Probe, Search};
 use crate::{
     check_horizon, check_limit, check_search, check_state, eta_cap, validate_common, BoundHorizon,
-    Error, Horizon, HorizonCap, MinimiserKind, ValueFunction, ValueSample,
+    Error, Horizon, HorizonCap, MinimiserKind, TimedSample, ValueFunction, ValueSample,
 };
 use ds_models::{all_finite, DynamicalSystem, Flow};
 use geometry::{SafetyFunction, SafetyValue};
@@ -163,8 +164,10 @@ impl<D, S> ClosedFormValue<D, S> {
     }
 }
 
-/// The rollout of a closed-form flow from x, as the minimum search sees it.
-struct FlowPath<'a, D, S, const N: usize> {
+/// The rollout of a closed-form flow from x, as the minimum search sees it: g(tau) = h(z(tau))
+/// on the relative path z(tau) = phi_tau(x) - v tau of the obstacle's motion (z = phi_tau(x) for
+/// a static obstacle; docs/math.md, "Moving obstacles").
+struct FlowPath<'a, D, S, M, const N: usize> {
     ds: &'a D,
     safety: &'a S,
     x: &'a SVector<f64, N>,
@@ -174,9 +177,10 @@ struct FlowPath<'a, D, S, const N: usize> {
     /// computed from there, over a short time (for a spiral, a small rotation angle, which libm
     /// evaluates far faster than the angle from tau = 0).
     base: (f64, SVector<f64, N>),
+    motion: M,
 }
 
-impl<D: Flow<N>, S: SafetyFunction<N>, const N: usize> FlowPath<'_, D, S, N> {
+impl<D: Flow<N>, S: SafetyFunction<N>, M: Motion<N>, const N: usize> FlowPath<'_, D, S, M, N> {
     /// phi_t(x), from the current grid interval's start.
     #[inline]
     fn state(&self, t: f64) -> SVector<f64, N> {
@@ -185,8 +189,8 @@ impl<D: Flow<N>, S: SafetyFunction<N>, const N: usize> FlowPath<'_, D, S, N> {
 
     /// The probe at time t where phi_t(x) = y is already known.
     fn probe_at(&self, t: f64, y: &SVector<f64, N>) -> Result<Probe<N>, Error> {
-        let s = self.safety.evaluate(y);
-        let f = self.ds.velocity(y);
+        let s = self.safety.evaluate(&self.motion.relative(y, t));
+        let f = self.motion.relative_velocity(&self.ds.velocity(y));
         let d = s.gradient.dot(&f);
         if !(s.value.is_finite() && d.is_finite()) {
             return Err(non_finite(&s.value, &s.gradient, &f));
@@ -206,8 +210,9 @@ impl<D: Flow<N>, S: SafetyFunction<N>, const N: usize> FlowPath<'_, D, S, N> {
         } else {
             self.ds.sensitivity(self.x, t)
         };
-        let s = self.safety.evaluate(y);
-        self.offer_with(t, &s, self.ds.velocity(y), sensitivity, kind)
+        let s = self.safety.evaluate(&self.motion.relative(y, t));
+        let f = self.motion.relative_velocity(&self.ds.velocity(y));
+        self.offer_with(t, &s, f, sensitivity, kind)
     }
 
     fn offer_with(
@@ -248,7 +253,9 @@ pub(crate) fn non_finite<const N: usize>(
     Error::NotFinite { what }
 }
 
-impl<D: Flow<N>, S: SafetyFunction<N>, const N: usize> Path<N> for FlowPath<'_, D, S, N> {
+impl<D: Flow<N>, S: SafetyFunction<N>, M: Motion<N>, const N: usize> Path<N>
+    for FlowPath<'_, D, S, M, N>
+{
     fn probe(&mut self, t: f64) -> Result<Probe<N>, Error> {
         let y = self.state(t);
         self.probe_at(t, &y)
@@ -256,30 +263,36 @@ impl<D: Flow<N>, S: SafetyFunction<N>, const N: usize> Path<N> for FlowPath<'_, 
 
     /// A window of half-width b - a around phi_a covers [a, b]; with y = phi_t and
     /// z = phi_s in it, h(z) >= h(y) + g . (z - y) - c/2 ||z - y||^2 and
-    /// ||z - y - f(y)(s - t)|| <= A (s - t)^2 / 2 give the bend G A + c F^2.
+    /// ||z - y - f(y)(s - t)|| <= A (s - t)^2 / 2 give the bend G A + c F^2. On the relative
+    /// path the ball is centred on z(a) with radius R + |v| (b - a), F is F + |v| and A unchanged.
     fn bend(&self, a: &Probe<N>, b: &Probe<N>) -> (f64, f64) {
-        let window = self.ds.window(&a.y, b.t - a.t);
-        let bend = match self.safety.curvature_on_ball(&a.y, window.radius) {
-            Some(c) => c.gradient * window.acceleration + c.concavity * window.speed * window.speed,
+        let width = b.t - a.t;
+        let window = self.ds.window(&a.y, width);
+        let radius = self.motion.widen(window.radius, width);
+        let speed = self.motion.faster(window.speed);
+        let centre = self.motion.relative(&a.y, a.t);
+        let bend = match self.safety.curvature_on_ball(&centre, radius) {
+            Some(c) => c.gradient * window.acceleration + c.concavity * speed * speed,
             None => f64::INFINITY,
         };
-        (bend, window.radius)
+        (bend, radius)
     }
 
     fn ball_bound(&self, a: &Probe<N>, radius: f64) -> f64 {
-        self.safety.lower_bound_on_ball(&a.y, radius)
+        self.safety
+            .lower_bound_on_ball(&self.motion.relative(&a.y, a.t), radius)
     }
 
     /// Brent's iterates keep what they computed, so that the minimiser's state, sensitivity, h
     /// and f are not computed again.
     fn locate(&mut self, a: &Probe<N>, b: &Probe<N>) -> Result<Probe<N>, Error> {
-        let (ds, safety) = (self.ds, self.safety);
+        let (ds, safety, motion) = (self.ds, self.safety, self.motion);
         let mut last = None;
         let t = bracketed_root(
             |t| {
                 let y = self.state(t);
-                let s = safety.evaluate(&y);
-                let f = ds.velocity(&y);
+                let s = safety.evaluate(&motion.relative(&y, t));
+                let f = motion.relative_velocity(&ds.velocity(&y));
                 last = Some((t, y, s, f));
                 s.gradient.dot(&f)
             },
@@ -293,7 +306,8 @@ impl<D: Flow<N>, S: SafetyFunction<N>, const N: usize> Path<N> for FlowPath<'_, 
             Some((at, y, s, f)) if at == t => (y, s, f),
             _ => {
                 let y = self.state(t);
-                (y, safety.evaluate(&y), ds.velocity(&y))
+                let s = safety.evaluate(&motion.relative(&y, t));
+                (y, s, motion.relative_velocity(&ds.velocity(&y)))
             }
         };
         let sensitivity = ds.sensitivity(self.x, t);
@@ -314,6 +328,44 @@ impl<D: Flow<N>, S: SafetyFunction<N>, const N: usize> Path<N> for FlowPath<'_, 
 
 impl<const N: usize, D: Flow<N>, S: SafetyFunction<N>> ValueFunction<N> for ClosedFormValue<D, S> {
     fn evaluate(&self, x: &SVector<f64, N>) -> Result<ValueSample<N>, Error> {
+        self.search(x, Static).map(|(sample, _)| sample)
+    }
+}
+
+impl<const N: usize, D: Flow<N>, S: SafetyFunction<N>> Predictive<N> for ClosedFormValue<D, S> {
+    fn evaluate_translating(
+        &self,
+        x: &SVector<f64, N>,
+        velocity: &SVector<f64, N>,
+    ) -> Result<TimedSample<N>, Error> {
+        check_uncapped(self.settings.cap)?;
+        let motion = Constant::new(velocity)?;
+        let (sample, slope) = self.search(x, motion)?;
+        Ok(TimedSample {
+            sample,
+            time_derivative: motion.rate(&slope),
+        })
+    }
+
+    fn horizon_cap(&self) -> HorizonCap {
+        self.settings.cap
+    }
+}
+
+impl<D, S> ClosedFormValue<D, S> {
+    /// The certified search on the path z(tau) = phi_tau(x) - v tau of `motion` (docs/math.md,
+    /// "Minimum search", "Moving obstacles"): the sample and the gradient of h used at the
+    /// minimiser.
+    #[inline]
+    fn search<const N: usize, M: Motion<N>>(
+        &self,
+        x: &SVector<f64, N>,
+        motion: M,
+    ) -> Result<(ValueSample<N>, SVector<f64, N>), Error>
+    where
+        D: Flow<N>,
+        S: SafetyFunction<N>,
+    {
         check_state(x)?;
         let settings = &self.settings;
         let horizon = self.bound.time(self.ds.certificate(), x);
@@ -327,6 +379,7 @@ impl<const N: usize, D: Flow<N>, S: SafetyFunction<N>> ValueFunction<N> for Clos
             tracker: &mut tracker,
             time_tolerance: settings.time_tolerance,
             base: (0.0, *x),
+            motion,
         };
         let mut search = Search::new(
             self.cap,
@@ -357,7 +410,9 @@ impl<const N: usize, D: Flow<N>, S: SafetyFunction<N>> ValueFunction<N> for Clos
             let certificate = self.ds.certificate();
             let eta = settings.horizon.eta;
             let cap = self.cap;
-            let stop_early = settings.cap == HorizonCap::EtaBall;
+            // The cap and its early stop hold for a static obstacle only (docs/math.md, "Moving
+            // obstacles"); a moving one is refused the cap.
+            let stop_early = M::STATIC && settings.cap == HorizonCap::EtaBall;
             let tie = settings.tie_tolerance;
             let beyond = |y: &SVector<f64, N>, best: f64| {
                 let r = (certificate.lyapunov(y).max(0.0) / certificate.c1()).sqrt();
@@ -371,7 +426,7 @@ impl<const N: usize, D: Flow<N>, S: SafetyFunction<N>> ValueFunction<N> for Clos
             // Pass 1: the smallest h on the grid, an attained value, so that pass 2 certifies
             // against (and skips brackets far above) a level close to V from the start.
             self.ds.sample_flow(x, dt, n + 1, &mut |k, y| {
-                search.attained(self.safety.value(y));
+                search.attained(self.safety.value(&motion.relative(y, k as f64 * dt)));
                 if stop_early && k % STOP_CHECK == 0 && beyond(y, search.best) {
                     return ControlFlow::Break(());
                 }
@@ -426,5 +481,99 @@ impl<const N: usize, D: Flow<N>, S: SafetyFunction<N>> crate::ValueInputs<N>
     }
     fn safety(&self) -> &S {
         &self.safety
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+    use ds_models::{LinearDs, SpiralDs, SpiralSettings};
+    use geometry::{Ball, Flower, StarShape};
+    use nalgebra::{Matrix2, Vector2};
+
+    /// The bounds the search certifies with, on the relative path z(t) = phi_t(x) - v t of a
+    /// moving obstacle (docs/math.md, "Moving obstacles"): z stays in the ball `bend` returns,
+    /// g(t) = h(z(t)) stays above both Taylor envelopes with its bend, and `ball_bound` is below
+    /// g there; checked on fine samples of random intervals, for a ball and a star shape (whose
+    /// concavity makes the speed bound count).
+    fn relative_path_bounds_hold<S: SafetyFunction<2>>(
+        ds: &impl Flow<2>,
+        safety: &S,
+        seed: u64,
+    ) -> usize {
+        let mut state = seed;
+        let mut uniform = move |lo: f64, hi: f64| {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            lo + (hi - lo) * ((state >> 11) as f64 / (1u64 << 53) as f64)
+        };
+        let mut checked = 0;
+        for _ in 0..300 {
+            let x = Vector2::new(uniform(-3.0, 3.0), uniform(-3.0, 3.0));
+            let v = Vector2::new(uniform(-2.0, 2.0), uniform(-2.0, 2.0));
+            let motion = Constant::new(&v).unwrap();
+            let mut tracker = Tracker::new(1e-9);
+            let mut path = FlowPath {
+                ds,
+                safety,
+                x: &x,
+                tracker: &mut tracker,
+                time_tolerance: 1e-12,
+                base: (0.0, x),
+                motion,
+            };
+            let ta = uniform(0.0, 5.0);
+            let tb = ta + uniform(0.01, 1.0) * ds.time_scale();
+            let (a, b) = (path.probe(ta).unwrap(), path.probe(tb).unwrap());
+            let (bend, radius) = path.bend(&a, &b);
+            if !bend.is_finite() {
+                continue;
+            }
+            let za = motion.relative(&a.y, a.t);
+            let ball = path.ball_bound(&a, radius);
+            for k in 0..=200 {
+                let t = ta + (tb - ta) * k as f64 / 200.0;
+                let z = motion.relative(&ds.flow(&x, t), t);
+                let g = safety.value(&z);
+                assert!((z - za).norm() <= radius * (1.0 + 1e-12) + 1e-12);
+                assert!(ball <= g + 1e-12, "ball bound {ball} > {g}");
+                let (sa, sb) = (t - a.t, t - b.t);
+                let from_a = a.g + a.d * sa - 0.5 * bend * sa * sa;
+                let from_b = b.g + b.d * sb - 0.5 * bend * sb * sb;
+                assert!(from_a <= g + 1e-9, "envelope from a {from_a} > {g}");
+                assert!(from_b <= g + 1e-9, "envelope from b {from_b} > {g}");
+            }
+            checked += 1;
+        }
+        checked
+    }
+
+    #[test]
+    fn relative_path_bounds_are_bounds() {
+        let spiral = SpiralDs::new(SpiralSettings {
+            decay_rate: 0.3,
+            angular_rate: 2.0,
+            attractor: Vector2::zeros(),
+        })
+        .unwrap();
+        let linear = LinearDs::new(Matrix2::new(-1.0, 3.0, 0.0, -2.0), Vector2::zeros()).unwrap();
+        let ball = Ball::new(Vector2::new(1.0, -0.5), 0.4).unwrap();
+        let star = StarShape::flower(
+            Vector2::new(-0.5, 1.0),
+            Flower {
+                mean_radius: 0.5,
+                amplitude: 0.15,
+                lobes: 5,
+                orientation: 0.2,
+            },
+        )
+        .unwrap();
+        assert_eq!(relative_path_bounds_hold(&spiral, &ball, 1), 300);
+        assert_eq!(relative_path_bounds_hold(&linear, &ball, 2), 300);
+        // Near the star's centre no curvature bound exists; most intervals have one.
+        assert!(relative_path_bounds_hold(&spiral, &star, 3) > 200);
+        assert!(relative_path_bounds_hold(&linear, &star, 4) > 200);
     }
 }

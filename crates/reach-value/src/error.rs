@@ -36,6 +36,12 @@ pub enum Error {
         /// The lower bound found for min h over the eta-ball.
         clearance: f64,
     },
+    /// The h_eta cap assumes a static obstacle: a value function that predicts obstacle motion
+    /// needs `HorizonCap::Off` (docs/math.md, "Moving obstacles").
+    #[error(
+        "the h_eta cap assumes a static obstacle; predicting obstacle motion needs HorizonCap::Off"
+    )]
+    CapNeedsStaticObstacle,
     /// The paper's horizon rule (Eq. tfin) needs the quadratic bound c2, which a learned V_L lacks.
     #[error("the paper's horizon rule needs a quadratic Lyapunov function; use the Lyapunov-level rule with a learned V_L")]
     HorizonNeedsQuadratic,

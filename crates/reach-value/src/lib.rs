@@ -24,7 +24,10 @@
 //!
 //! Moving obstacles (docs/math.md, "Moving obstacles"): `set_safety` replaces the obstacle of a
 //! [`ClosedFormValue`] or [`RolloutValue`] (e.g. a `geometry::Translated` shape moved each
-//! control tick), re-checking Assumption 3 and the cap, with no rebuild.
+//! control tick), re-checking Assumption 3 and the cap, with no rebuild. A [`MovingObstacle`]
+//! also predicts the obstacle's constant-velocity motion inside the rollout,
+//! V(x) = min over tau of h(phi_tau(x) - v tau), and returns dV/dt = -grad h(z*) . v for the
+//! barrier row ([`ValueFunction::evaluate_timed`], [`TimedSample`]); it needs the cap off.
 //!
 //! Sign convention: {V >= 0} is safe; V < 0 means the nominal rollout enters the obstacle.
 //! Invariants: pure maths (no I/O, clock or env); `evaluate` does not allocate and returns a typed
@@ -58,6 +61,7 @@ mod horizon;
 #[cfg(feature = "landscape")]
 mod landscape;
 mod learned;
+mod moving;
 mod ode;
 mod rollout;
 mod scan;
@@ -70,6 +74,7 @@ pub use horizon::{BoundHorizon, Horizon, HorizonCap, HorizonRule, HorizonTime};
 #[cfg(feature = "landscape")]
 pub use landscape::{landscape, Grid, Landscape};
 pub use learned::LearnedValue;
+pub use moving::{MovingObstacle, Predictive};
 pub use rollout::{RolloutSettings, RolloutValue, MAX_SAMPLES_PER_STEP, MAX_STEPS};
 pub use softmin::{
     softmin, Softmin, SoftminBracket, SoftminSettings, SoftminValue, MAX_SOFTMIN_SAMPLES,
@@ -143,12 +148,37 @@ pub trait ValueFunction<const N: usize>: Send + Sync {
     /// grad h or f along the rollout, or a failed integration (docs/math.md, "Non-finite
     /// values"); never returns a non-finite value or gradient.
     fn evaluate(&self, x: &SVector<f64, N>) -> Result<ValueSample<N>, Error>;
+
+    /// [`ValueFunction::evaluate`] with the partial derivative dV/dt at fixed x, which a filter
+    /// adds to the barrier row: grad V . (f + u) + dV/dt + alpha V >= 0 (docs/math.md, "Moving
+    /// obstacles"). Zero for a static obstacle (the default); a [`MovingObstacle`] overrides it.
+    /// Wrappers must forward it.
+    fn evaluate_timed(&self, x: &SVector<f64, N>) -> Result<TimedSample<N>, Error> {
+        Ok(TimedSample {
+            sample: self.evaluate(x)?,
+            time_derivative: 0.0,
+        })
+    }
 }
 
 impl<const N: usize, T: ValueFunction<N> + ?Sized> ValueFunction<N> for &T {
     fn evaluate(&self, x: &SVector<f64, N>) -> Result<ValueSample<N>, Error> {
         (**self).evaluate(x)
     }
+    fn evaluate_timed(&self, x: &SVector<f64, N>) -> Result<TimedSample<N>, Error> {
+        (**self).evaluate_timed(x)
+    }
+}
+
+/// V, grad V and dV/dt: a sample of a value function whose obstacle may move (docs/math.md,
+/// "Moving obstacles").
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TimedSample<const N: usize> {
+    /// V(x) now, grad V(x) in x and the minimiser.
+    pub sample: ValueSample<N>,
+    /// dV/dt at fixed x (length unit / s): -grad h(z*) . v at the minimiser z* for an obstacle
+    /// translating at v, 0 for a static one.
+    pub time_derivative: f64,
 }
 
 /// The DS and the safety function a value function is built on. A filter takes both from the

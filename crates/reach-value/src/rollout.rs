@@ -1,13 +1,14 @@
 //! V for any DS by numerical rollout (paper, Secs. "Neural ODE" and "LPV-DS").
 
 use crate::closed_form::non_finite;
+use crate::moving::{check_uncapped, Constant, Motion, Predictive, Static};
 use crate::ode::{integrate, DenseStep, Failure, OdeState, Tolerances};
 use crate::scan::{bracketed_root, Candidate, Tracker};
 use crate::search::{certify, Path, Probe, Search};
 use crate::{
     check_horizon, check_limit, check_search, check_state, check_tolerance, eta_cap,
-    validate_common, BoundHorizon, Error, Horizon, HorizonCap, MinimiserKind, ValueFunction,
-    ValueSample,
+    validate_common, BoundHorizon, Error, Horizon, HorizonCap, MinimiserKind, TimedSample,
+    ValueFunction, ValueSample,
 };
 use ds_models::DynamicalSystem;
 use geometry::SafetyFunction;
@@ -207,8 +208,10 @@ impl<D, S> RolloutValue<D, S> {
 }
 
 /// One accepted step's dense output, as the minimum search sees it: the state part of the
-/// interpolant in the monomial basis, y(theta) = sum_k c_k theta^k, tau = t0 + theta h.
-struct StepPath<'a, D, S, const N: usize> {
+/// interpolant in the monomial basis, y(theta) = sum_k c_k theta^k, tau = t0 + theta h, and
+/// g(tau) = h(z(tau)) on the relative path z(tau) = y(tau) - v tau of the obstacle's motion
+/// (z = y for a static obstacle; docs/math.md, "Moving obstacles").
+struct StepPath<'a, D, S, M, const N: usize> {
     ds: &'a D,
     safety: &'a S,
     tracker: &'a mut Tracker<N>,
@@ -217,15 +220,19 @@ struct StepPath<'a, D, S, const N: usize> {
     /// ||c_k|| for k >= 1.
     norms: [f64; 5],
     time_tolerance: f64,
+    motion: M,
 }
 
-impl<'a, D: DynamicalSystem<N>, S: SafetyFunction<N>, const N: usize> StepPath<'a, D, S, N> {
+impl<'a, D: DynamicalSystem<N>, S: SafetyFunction<N>, M: Motion<N>, const N: usize>
+    StepPath<'a, D, S, M, N>
+{
     fn new(
         ds: &'a D,
         safety: &'a S,
         tracker: &'a mut Tracker<N>,
         step: &'a DenseStep<Augmented<N>>,
         time_tolerance: f64,
+        motion: M,
     ) -> Self {
         let c = step.monomial_of(|y| y.x);
         Self {
@@ -237,6 +244,7 @@ impl<'a, D: DynamicalSystem<N>, S: SafetyFunction<N>, const N: usize> StepPath<'
             // ||c_0|| never enters the speed or acceleration bounds.
             norms: [0.0, c[1].norm(), c[2].norm(), c[3].norm(), c[4].norm()],
             time_tolerance,
+            motion,
         }
     }
 
@@ -256,10 +264,11 @@ impl<'a, D: DynamicalSystem<N>, S: SafetyFunction<N>, const N: usize> StepPath<'
         y: &SVector<f64, N>,
         dy: &SVector<f64, N>,
     ) -> Result<Probe<N>, Error> {
-        let s = self.safety.evaluate(y);
-        let d = s.gradient.dot(dy);
+        let s = self.safety.evaluate(&self.motion.relative(y, t));
+        let dz = self.motion.relative_velocity(dy);
+        let d = s.gradient.dot(&dz);
         if !(s.value.is_finite() && d.is_finite()) {
-            return Err(non_finite(&s.value, &s.gradient, dy));
+            return Err(non_finite(&s.value, &s.gradient, &dz));
         }
         Ok(Probe {
             t,
@@ -271,8 +280,8 @@ impl<'a, D: DynamicalSystem<N>, S: SafetyFunction<N>, const N: usize> StepPath<'
     }
 }
 
-impl<D: DynamicalSystem<N>, S: SafetyFunction<N>, const N: usize> Path<N>
-    for StepPath<'_, D, S, N>
+impl<D: DynamicalSystem<N>, S: SafetyFunction<N>, M: Motion<N>, const N: usize> Path<N>
+    for StepPath<'_, D, S, M, N>
 {
     fn probe(&mut self, t: f64) -> Result<Probe<N>, Error> {
         let (y, dy) = self.state(t);
@@ -280,15 +289,19 @@ impl<D: DynamicalSystem<N>, S: SafetyFunction<N>, const N: usize> Path<N>
     }
 
     /// On [a, b] (theta <= theta_b <= 1): ||dy/dtheta|| <= sum_k k ||c_k|| theta_b^(k-1) and
-    /// ||d^2y/dtheta^2|| <= sum_k k (k-1) ||c_k|| theta_b^(k-2).
+    /// ||d^2y/dtheta^2|| <= sum_k k (k-1) ||c_k|| theta_b^(k-2). On the relative path the speed
+    /// bound grows by |v|, the acceleration bound is unchanged and the ball is centred on z(a).
     fn bend(&self, a: &Probe<N>, b: &Probe<N>) -> (f64, f64) {
         let h = self.step.h;
         let th = ((b.t - self.step.t0) / h).clamp(0.0, 1.0);
         let n = &self.norms;
-        let speed = (n[1] + th * (2.0 * n[2] + th * (3.0 * n[3] + th * 4.0 * n[4]))) / h;
+        let speed = self
+            .motion
+            .faster((n[1] + th * (2.0 * n[2] + th * (3.0 * n[3] + th * 4.0 * n[4]))) / h);
         let acceleration = (2.0 * n[2] + th * (6.0 * n[3] + th * 12.0 * n[4])) / (h * h);
         let radius = speed * (b.t - a.t);
-        let bend = match self.safety.curvature_on_ball(&a.y, radius) {
+        let centre = self.motion.relative(&a.y, a.t);
+        let bend = match self.safety.curvature_on_ball(&centre, radius) {
             Some(c) => c.gradient * acceleration + c.concavity * speed * speed,
             None => f64::INFINITY,
         };
@@ -296,14 +309,16 @@ impl<D: DynamicalSystem<N>, S: SafetyFunction<N>, const N: usize> Path<N>
     }
 
     fn ball_bound(&self, a: &Probe<N>, radius: f64) -> f64 {
-        self.safety.lower_bound_on_ball(&a.y, radius)
+        self.safety
+            .lower_bound_on_ball(&self.motion.relative(&a.y, a.t), radius)
     }
 
     fn locate(&mut self, a: &Probe<N>, b: &Probe<N>) -> Result<Probe<N>, Error> {
         let t = bracketed_root(
             |t| {
                 let (y, dy) = self.state(t);
-                self.safety.evaluate(&y).gradient.dot(&dy)
+                let s = self.safety.evaluate(&self.motion.relative(&y, t));
+                s.gradient.dot(&self.motion.relative_velocity(&dy))
             },
             a.t,
             b.t,
@@ -314,12 +329,12 @@ impl<D: DynamicalSystem<N>, S: SafetyFunction<N>, const N: usize> Path<N>
         let (y, dy) = self.state(t);
         let probe = self.probe_state(t, &y, &dy)?;
         let at = self.step.at((t - self.step.t0) / self.step.h);
-        let s = self.safety.evaluate(&at.x);
+        let s = self.safety.evaluate(&self.motion.relative(&at.x, t));
         let candidate = Candidate {
             time: t,
             value: s.value,
             grad_h: s.gradient,
-            velocity: self.ds.velocity(&at.x),
+            velocity: self.motion.relative_velocity(&self.ds.velocity(&at.x)),
             sensitivity: at.s,
             kind: MinimiserKind::Interior,
         };
@@ -336,6 +351,46 @@ impl<const N: usize, D: DynamicalSystem<N>, S: SafetyFunction<N>> ValueFunction<
     for RolloutValue<D, S>
 {
     fn evaluate(&self, x: &SVector<f64, N>) -> Result<ValueSample<N>, Error> {
+        self.search(x, Static).map(|(sample, _)| sample)
+    }
+}
+
+impl<const N: usize, D: DynamicalSystem<N>, S: SafetyFunction<N>> Predictive<N>
+    for RolloutValue<D, S>
+{
+    fn evaluate_translating(
+        &self,
+        x: &SVector<f64, N>,
+        velocity: &SVector<f64, N>,
+    ) -> Result<TimedSample<N>, Error> {
+        check_uncapped(self.settings.cap)?;
+        let motion = Constant::new(velocity)?;
+        let (sample, slope) = self.search(x, motion)?;
+        Ok(TimedSample {
+            sample,
+            time_derivative: motion.rate(&slope),
+        })
+    }
+
+    fn horizon_cap(&self) -> HorizonCap {
+        self.settings.cap
+    }
+}
+
+impl<D, S> RolloutValue<D, S> {
+    /// The certified search on the path z(tau) = y(tau) - v tau of `motion` (docs/math.md,
+    /// "Minimum search", "Moving obstacles"): the sample and the gradient of h used at the
+    /// minimiser.
+    #[inline]
+    fn search<const N: usize, M: Motion<N>>(
+        &self,
+        x: &SVector<f64, N>,
+        motion: M,
+    ) -> Result<(ValueSample<N>, SVector<f64, N>), Error>
+    where
+        D: DynamicalSystem<N>,
+        S: SafetyFunction<N>,
+    {
         check_state(x)?;
         let (ds, safety, settings) = (&self.ds, &self.safety, &self.settings);
         let horizon = self.bound.time(ds.certificate(), x);
@@ -353,19 +408,19 @@ impl<const N: usize, D: DynamicalSystem<N>, S: SafetyFunction<N>> ValueFunction<
             s: SMatrix::identity(),
         };
         let candidate = |time: f64, y: &Augmented<N>, kind: MinimiserKind| {
-            let s = safety.evaluate(&y.x);
+            let s = safety.evaluate(&motion.relative(&y.x, time));
             let c = Candidate {
                 time,
                 value: s.value,
                 grad_h: s.gradient,
-                velocity: ds.velocity(&y.x),
+                velocity: motion.relative_velocity(&ds.velocity(&y.x)),
                 sensitivity: y.s,
                 kind,
             };
             c.check().map(|()| c)
         };
-        let s0 = safety.evaluate(x);
-        let f0 = ds.velocity(x);
+        let s0 = safety.evaluate(&motion.relative(x, 0.0));
+        let f0 = motion.relative_velocity(&ds.velocity(x));
         let d0 = s0.gradient.dot(&f0);
         if !(s0.value.is_finite() && d0.is_finite()) {
             return Err(non_finite(&s0.value, &s0.gradient, &f0));
@@ -393,7 +448,9 @@ impl<const N: usize, D: DynamicalSystem<N>, S: SafetyFunction<N>> ValueFunction<
         // horizon T(x) is only a bound on that time and can be far longer (alpha_L is
         // conservative for learned DS).
         let certificate = ds.certificate();
-        let stop_early = settings.cap == HorizonCap::EtaBall;
+        // The cap and its early stop hold for a static obstacle only (docs/math.md, "Moving
+        // obstacles"); a moving one is refused the cap.
+        let stop_early = M::STATIC && settings.cap == HorizonCap::EtaBall;
         let cap = self.cap;
         let mut entered = false;
         let mut fault = None;
@@ -407,7 +464,14 @@ impl<const N: usize, D: DynamicalSystem<N>, S: SafetyFunction<N>> ValueFunction<
             Augmented { x: f, s: j * y.s }
         };
         let observe = |step: &DenseStep<Augmented<N>>| {
-            let mut path = StepPath::new(ds, safety, &mut tracker, step, settings.time_tolerance);
+            let mut path = StepPath::new(
+                ds,
+                safety,
+                &mut tracker,
+                step,
+                settings.time_tolerance,
+                motion,
+            );
             for j in 1..=m {
                 let t = if j == m {
                     step.t0 + step.h
@@ -485,5 +549,108 @@ impl<const N: usize, D: DynamicalSystem<N>, S: SafetyFunction<N>> crate::ValueIn
     }
     fn safety(&self) -> &S {
         &self.safety
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+    use ds_models::{LinearDs, SpiralDs, SpiralSettings};
+    use geometry::{Ball, Flower, StarShape};
+    use nalgebra::{Matrix2, Vector2};
+
+    /// As for the closed form: on the dense output's relative path z(t) = y(t) - v t of a moving
+    /// obstacle (docs/math.md, "Moving obstacles"), z stays in the ball `bend` returns, g stays
+    /// above both Taylor envelopes, and `ball_bound` is below g, on fine samples of random
+    /// sub-intervals of every accepted step.
+    fn relative_path_bounds_hold<D: DynamicalSystem<2>, S: SafetyFunction<2>>(
+        ds: &D,
+        safety: &S,
+        seed: u64,
+    ) -> usize {
+        let mut state = seed;
+        let mut uniform = move |lo: f64, hi: f64| {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            lo + (hi - lo) * ((state >> 11) as f64 / (1u64 << 53) as f64)
+        };
+        let tolerances = Tolerances {
+            rtol: 1e-8,
+            atol: 1e-10,
+            max_steps: 100_000,
+        };
+        let rhs = |y: &Augmented<2>| {
+            let (f, j) = ds.velocity_and_jacobian(&y.x);
+            Augmented { x: f, s: j * y.s }
+        };
+        let mut checked = 0;
+        for _ in 0..20 {
+            let x = Vector2::new(uniform(-3.0, 3.0), uniform(-3.0, 3.0));
+            let v = Vector2::new(uniform(-2.0, 2.0), uniform(-2.0, 2.0));
+            let motion = Constant::new(&v).unwrap();
+            let start = Augmented {
+                x,
+                s: SMatrix::identity(),
+            };
+            let mut tracker = Tracker::new(1e-9);
+            let mut pick = [uniform(0.0, 1.0), uniform(0.0, 1.0)];
+            pick.sort_by(f64::total_cmp);
+            integrate(rhs, start, 5.0, &tolerances, |step| {
+                let mut path = StepPath::new(ds, safety, &mut tracker, step, 1e-12, motion);
+                let ta = step.t0 + pick[0] * step.h;
+                let tb = step.t0 + (pick[1].max(pick[0] + 1e-3)).min(1.0) * step.h;
+                let (a, b) = (path.probe(ta).unwrap(), path.probe(tb).unwrap());
+                let (bend, radius) = path.bend(&a, &b);
+                if bend.is_finite() && tb > ta {
+                    let za = motion.relative(&a.y, a.t);
+                    let ball = path.ball_bound(&a, radius);
+                    for k in 0..=100 {
+                        let t = ta + (tb - ta) * k as f64 / 100.0;
+                        let (y, _) = path.state(t);
+                        let z = motion.relative(&y, t);
+                        let g = safety.value(&z);
+                        assert!((z - za).norm() <= radius * (1.0 + 1e-12) + 1e-12);
+                        assert!(ball <= g + 1e-12, "ball bound {ball} > {g}");
+                        let (sa, sb) = (t - a.t, t - b.t);
+                        let from_a = a.g + a.d * sa - 0.5 * bend * sa * sa;
+                        let from_b = b.g + b.d * sb - 0.5 * bend * sb * sb;
+                        assert!(from_a <= g + 1e-9, "envelope from a {from_a} > {g}");
+                        assert!(from_b <= g + 1e-9, "envelope from b {from_b} > {g}");
+                    }
+                    checked += 1;
+                }
+                ControlFlow::Continue(())
+            })
+            .unwrap();
+        }
+        checked
+    }
+
+    #[test]
+    fn relative_path_bounds_are_bounds() {
+        let spiral = SpiralDs::new(SpiralSettings {
+            decay_rate: 0.3,
+            angular_rate: 2.0,
+            attractor: Vector2::zeros(),
+        })
+        .unwrap();
+        let linear = LinearDs::new(Matrix2::new(-1.0, 3.0, 0.0, -2.0), Vector2::zeros()).unwrap();
+        let ball = Ball::new(Vector2::new(1.0, -0.5), 0.4).unwrap();
+        let star = StarShape::flower(
+            Vector2::new(-0.5, 1.0),
+            Flower {
+                mean_radius: 0.5,
+                amplitude: 0.15,
+                lobes: 5,
+                orientation: 0.2,
+            },
+        )
+        .unwrap();
+        for (ds, seed) in [(&spiral as &dyn DynamicalSystem<2>, 1), (&linear, 2)] {
+            assert!(relative_path_bounds_hold(&ds, &ball, seed) > 200);
+            assert!(relative_path_bounds_hold(&ds, &star, seed + 10) > 150);
+        }
     }
 }

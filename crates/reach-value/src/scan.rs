@@ -95,13 +95,16 @@ impl<const N: usize> Tracker<N> {
     /// the search could not resolve (docs/math.md, "Minimum search"): where an uncertified
     /// interval's lower bound (`search.floor`) lies more than the tolerance below the value, V is
     /// that bound ([`MinimiserKind::Bound`]), so an unresolved search errs on the unsafe side.
+    /// With it, the gradient of h used at the minimiser (grad h there, or its part across the
+    /// path at a kink; zero where V is capped), from which a moving obstacle's dV/dt = -g . v
+    /// follows (docs/math.md, "Moving obstacles").
     pub fn finish(
         self,
         horizon: &HorizonTime<N>,
         cap: f64,
         search: &Search,
-    ) -> Result<ValueSample<N>, Error> {
-        let mut sample = self.attained(horizon, cap)?;
+    ) -> Result<(ValueSample<N>, SVector<f64, N>), Error> {
+        let (mut sample, slope) = self.attained(horizon, cap)?;
         if search.floor < sample.value - search.tolerance {
             if !search.floor.is_finite() {
                 // An interval left uncertified whose ball bound is not finite either (a safety
@@ -113,20 +116,29 @@ impl<const N: usize> Tracker<N> {
             sample.value = search.floor;
             sample.minimiser.kind = MinimiserKind::Bound;
         }
-        Ok(sample)
+        Ok((sample, slope))
     }
 
-    fn attained(self, horizon: &HorizonTime<N>, cap: f64) -> Result<ValueSample<N>, Error> {
-        let capped = |time| ValueSample {
-            value: cap,
-            gradient: SVector::zeros(),
-            minimiser: Minimiser {
-                time,
-                kind: MinimiserKind::Capped,
-                tie: false,
-                head_on: false,
-            },
-            horizon: horizon.time,
+    fn attained(
+        self,
+        horizon: &HorizonTime<N>,
+        cap: f64,
+    ) -> Result<(ValueSample<N>, SVector<f64, N>), Error> {
+        let capped = |time| {
+            (
+                ValueSample {
+                    value: cap,
+                    gradient: SVector::zeros(),
+                    minimiser: Minimiser {
+                        time,
+                        kind: MinimiserKind::Capped,
+                        tie: false,
+                        head_on: false,
+                    },
+                    horizon: horizon.time,
+                },
+                SVector::zeros(),
+            )
         };
         let Some(c) = self.best else {
             // tau = 0 is offered when g' >= 0 there, tau = T when g' < 0 there, and otherwise a
@@ -144,32 +156,36 @@ impl<const N: usize> Tracker<N> {
             return Ok(capped(c.time));
         }
         let mut head_on = false;
-        let gradient = match c.kind {
-            MinimiserKind::Start => c.grad_h,
+        let (gradient, slope) = match c.kind {
+            MinimiserKind::Start => (c.grad_h, c.grad_h),
             MinimiserKind::Interior => {
                 let (g, kink) = across_path(&c.grad_h, &c.velocity);
                 head_on = kink;
-                c.sensitivity.transpose() * g
+                (c.sensitivity.transpose() * g, g)
             }
             // The paper's formula misses the second term (docs/math.md, "Gradient of V").
-            MinimiserKind::HorizonEnd => {
-                c.sensitivity.transpose() * c.grad_h + c.grad_h.dot(&c.velocity) * horizon.gradient
-            }
+            MinimiserKind::HorizonEnd => (
+                c.sensitivity.transpose() * c.grad_h + c.grad_h.dot(&c.velocity) * horizon.gradient,
+                c.grad_h,
+            ),
             MinimiserKind::Capped | MinimiserKind::Learned | MinimiserKind::Bound => {
-                SVector::zeros()
+                (SVector::zeros(), SVector::zeros())
             }
         };
-        Ok(ValueSample {
-            value: c.value,
-            gradient,
-            minimiser: Minimiser {
-                time: c.time,
-                kind: c.kind,
-                tie: self.tie,
-                head_on,
+        Ok((
+            ValueSample {
+                value: c.value,
+                gradient,
+                minimiser: Minimiser {
+                    time: c.time,
+                    kind: c.kind,
+                    tie: self.tie,
+                    head_on,
+                },
+                horizon: horizon.time,
             },
-            horizon: horizon.time,
-        })
+            slope,
+        ))
     }
 }
 

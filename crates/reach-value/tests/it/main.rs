@@ -1,6 +1,7 @@
 //! Integration tests of reach-value: V against independent computations, grad V against finite
 //! differences, Proposition 1 by Monte Carlo, monotonicity along the nominal flow, the head-on
-//! tie-break, the softmin bound, moved obstacles, and rejection of bad input.
+//! tie-break, the softmin bound, moved obstacles and predicted obstacle motion, and rejection of
+//! bad input.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 mod bad_input;
@@ -9,6 +10,7 @@ mod gradient;
 mod invariance;
 mod moving;
 mod neural;
+mod predicted;
 mod settings;
 mod soundness;
 mod value;
