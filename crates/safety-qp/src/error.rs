@@ -18,6 +18,20 @@ pub enum Error {
         /// The value given.
         value: f64,
     },
+    /// A setting that must not be negative (a margin) is.
+    #[error("{what} must not be negative, found {value}")]
+    Negative {
+        /// The offending input.
+        what: &'static str,
+        /// The value given.
+        value: f64,
+    },
+    /// The value functions of one filter are not built on the same DS.
+    #[error("value function {obstacle} is built on another DS than value function 0 (attractor or f differ)")]
+    MismatchedDs {
+        /// The index of the first value function whose DS differs.
+        obstacle: usize,
+    },
     /// A solver was given a number of rows it does not take.
     #[error("{context}: expected {expected}, found {found} rows")]
     RowCount {

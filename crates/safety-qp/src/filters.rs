@@ -138,7 +138,7 @@ fn solve_with_policy<const N: usize>(
 
 /// The tick's outcome, checked: a command, correction, slack, V or h that is not finite is an
 /// error, never a `Passthrough` or `Corrected` tick (docs/math.md, "Non-finite values").
-fn outcome<const N: usize>(
+pub(crate) fn outcome<const N: usize>(
     nominal: SVector<f64, N>,
     (correction, slack, status): (SVector<f64, N>, f64, FilterStatus),
     value: Option<f64>,
@@ -182,7 +182,7 @@ pub(crate) fn nominal_velocity<const N: usize>(
 }
 
 /// V(x) and grad V(x) from the value function, checked finite (a NaN row would read as satisfied).
-fn value_sample<const N: usize>(
+pub(crate) fn value_sample<const N: usize>(
     value: &(impl ValueFunction<N> + ?Sized),
     x: &SVector<f64, N>,
 ) -> Result<ValueSample<N>, Error> {
@@ -197,7 +197,7 @@ fn value_sample<const N: usize>(
 }
 
 /// h(x) and grad h(x), checked finite.
-fn safety_sample<const N: usize>(
+pub(crate) fn safety_sample<const N: usize>(
     safety: &(impl SafetyFunction<N> + ?Sized),
     x: &SVector<f64, N>,
 ) -> Result<SafetyValue<N>, Error> {

@@ -6,7 +6,10 @@
 //! - the per-step core on plain data ([`Barrier`], [`Constraint`], [`project_one`],
 //!   [`solve_small`], [`ClarabelQp`]);
 //! - the filters, one call per control tick ([`SafetyFilter::filter`], allocation-free):
-//!   [`StackedFilter`] (CBF-on-V + CBF-on-h, Sec. "Saddle point removal"; the project's default),
+//!   [`BarrierFilter`] (the project's default: one value function per obstacle, a CBF on each V_i,
+//!   a CBF on h_i only while obstacle i is in recovery from V_i < 0, the optional Lyapunov slack;
+//!   docs/math.md "One filter over k obstacles", "Recovery from V < 0"),
+//!   [`StackedFilter`] (CBF-on-V + CBF-on-h, Sec. "Saddle point removal", as the paper has it),
 //!   [`CbfOnV`] (Eq. qp-safety alone), [`LyapunovSlackFilter`] (Eq. qp-safety1), and for the
 //!   Neural ODE the paper's last-layer projection [`LastLayerFilter`] (Eqs. node-clf, node-cbf);
 //! - the baselines [`CbfOnH`] (Sec. "Geometric CBF") and [`ModulationFilter`] (Sec. "Modulation").
@@ -23,23 +26,25 @@
 //! use geometry::Ball;
 //! use nalgebra::{Matrix2, Vector2};
 //! use reach_value::{ClosedFormSettings, ClosedFormValue};
-//! use safety_qp::{FilterStatus, SafetyFilter, StackedFilter, StackedSettings, InfeasiblePolicy};
+//! use safety_qp::{BarrierFilter, BarrierSettings, FilterStatus, SafetyFilter};
 //!
 //! let ds = LinearDs::new(-Matrix2::identity(), Vector2::zeros())?;
-//! let ball = Ball::new(Vector2::new(2.0, 0.0), 0.5)?;
-//! let value = ClosedFormValue::new(&ds, ball, ClosedFormSettings::default())?;
-//! let settings = StackedSettings { value_gain: 1.0, safety_gain: 1.0, infeasible: InfeasiblePolicy::Priority };
-//! let filter = StackedFilter::new(&ds, &value, ball, settings)?;
-//! // Head-on towards the ball: the nominal rollout is unsafe, so the filter corrects...
+//! // Two obstacles, one value function each (the filter takes f and h from them).
+//! let near = ClosedFormValue::new(&ds, Ball::new(Vector2::new(2.0, 0.0), 0.5)?, ClosedFormSettings::default())?;
+//! let far = ClosedFormValue::new(&ds, Ball::new(Vector2::new(-2.0, 1.0), 0.4)?, ClosedFormSettings::default())?;
+//! let filter = BarrierFilter::new(vec![&near, &far], BarrierSettings::default())?;
+//! // Head-on towards the first ball: the nominal rollout is unsafe, so the filter corrects...
 //! let tick = filter.filter(&Vector2::new(4.0, 0.0))?;
 //! assert_eq!(tick.status, FilterStatus::Corrected);
-//! // ...and a state whose rollout is safe passes through unchanged.
+//! // ...and a state whose rollout is safe for both passes through unchanged.
+//! filter.reset();
 //! let tick = filter.filter(&Vector2::new(0.0, 3.0))?;
 //! assert_eq!(tick.status, FilterStatus::Passthrough);
 //! assert_eq!(tick.command, ds.velocity(&Vector2::new(0.0, 3.0)));
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 
+mod barrier;
 mod clarabel_qp;
 mod error;
 mod filters;
@@ -47,6 +52,7 @@ mod last_layer;
 mod modulation;
 mod qp;
 
+pub use barrier::{BarrierFilter, BarrierSettings, LyapunovSlack, Recovery, MAX_OBSTACLES};
 pub use clarabel_qp::{ClarabelQp, MAX_CLARABEL_ROWS};
 pub use error::Error;
 pub use filters::{

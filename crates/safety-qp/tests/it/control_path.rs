@@ -19,10 +19,10 @@ use reach_value::{
     SoftminSettings, SoftminValue, ValueFunction, ValueSample,
 };
 use safety_qp::{
-    CbfOnH, CbfOnHSettings, CbfOnV, CbfOnVSettings, Error, FilterOutcome, FilterStatus,
-    InfeasiblePolicy, LastLayerFilter, LastLayerSettings, LyapunovSlackFilter,
-    LyapunovSlackSettings, ModulationFilter, ModulationSettings, Nominal, SafetyFilter,
-    StackedFilter, StackedSettings, TailEffect,
+    BarrierFilter, BarrierSettings, CbfOnH, CbfOnHSettings, CbfOnV, CbfOnVSettings, Error,
+    FilterOutcome, FilterStatus, InfeasiblePolicy, LastLayerFilter, LastLayerSettings,
+    LyapunovSlackFilter, LyapunovSlackSettings, ModulationFilter, ModulationSettings, Nominal,
+    SafetyFilter, StackedFilter, StackedSettings, TailEffect,
 };
 
 fn fixture<T: serde::de::DeserializeOwned>(name: &str) -> T {
@@ -170,7 +170,23 @@ fn every_value_function_and_filter_tick_allocates_nothing() {
         },
     )
     .unwrap();
-    let filters: [(&str, &dyn SafetyFilter<2>); 7] = [
+    let second = Ball::new(Vector2::new(1.6, 0.8), 0.3).unwrap();
+    let third = Ball::new(Vector2::new(-1.5, 1.2), 0.4).unwrap();
+    let more: Vec<_> = [second, third]
+        .iter()
+        .map(|b| ClosedFormValue::new(&ordinary, *b, ClosedFormSettings::default()).unwrap())
+        .collect();
+    let barrier = BarrierFilter::new(vec![&closed], BarrierSettings::default()).unwrap();
+    let barrier3 = BarrierFilter::new(
+        vec![&closed, &more[0], &more[1]],
+        BarrierSettings::default(),
+    )
+    .unwrap();
+    let barrier_rollout = BarrierFilter::new(vec![&rollout], BarrierSettings::default()).unwrap();
+    let filters: [(&str, &dyn SafetyFilter<2>); 10] = [
+        ("barrier filter, one obstacle", &barrier),
+        ("barrier filter, three obstacles", &barrier3),
+        ("barrier filter over a rollout V", &barrier_rollout),
         ("nominal", &nominal),
         ("CBF on V", &cbf_v),
         ("CBF on h", &cbf_h),

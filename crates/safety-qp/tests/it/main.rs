@@ -4,6 +4,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 mod alloc;
+mod barrier;
 mod clarabel;
 mod control_path;
 mod filters;

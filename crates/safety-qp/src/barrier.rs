@@ -1,0 +1,504 @@
+//! One filter over k obstacles, each with its own value function: the project's default filter
+//! (docs/math.md, "One filter over k obstacles" and "Recovery from V < 0").
+
+use crate::clarabel_qp::ClarabelQp;
+use crate::filters::{
+    check_gain, check_state, nominal_velocity, outcome, safety_sample, value_sample,
+};
+use crate::filters::{FilterOutcome, FilterStatus, InfeasiblePolicy, SafetyFilter};
+use crate::qp::{solve_small, Barrier, Constraint, QpSolution, MAX_ROWS};
+use crate::{Error, Fallback};
+use ds_models::{all_finite, DynamicalSystem};
+use nalgebra::SVector;
+use reach_value::{ValueFunction, ValueInputs};
+use std::sync::Mutex;
+
+/// The most obstacles one [`BarrierFilter`] takes (a row for each V_i and h_i).
+pub const MAX_OBSTACLES: usize = 16;
+
+/// The most rows of one tick: a CBF on V and one on h per obstacle, and the two rows of the
+/// Lyapunov slack.
+const MAX_FILTER_ROWS: usize = 2 * MAX_OBSTACLES + 2;
+
+/// Relative tolerance under which a row counts as satisfied by the nominal velocity (the
+/// rounding of grad V . f on a grazing rollout must not read as an intervention).
+const PASS_TOL: f64 = 1e-10;
+
+/// The Lyapunov condition of Eq. (qp-safety1), relaxed by a slack:
+/// grad V_L . (f + u) + alpha_VL V_L <= delta, delta >= 0, at a cost w delta^2.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LyapunovSlack {
+    /// alpha_VL > 0 (1/s).
+    pub gain: f64,
+    /// w > 0 (units of u^2 / delta^2).
+    pub weight: f64,
+}
+
+/// How [`BarrierFilter`] leaves {V < 0} (docs/math.md, "Recovery from V < 0").
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Recovery {
+    /// The rows of the paper as they are: the V row of every obstacle at every tick. Where two
+    /// local minima of h along the rollout swap (a kink of V inside {V < 0}, e.g. this pass and
+    /// the next turn of a spiral), grad V flips and the state can chatter in place.
+    Plain,
+    /// While obstacle i is in recovery, its V row is kept only when the minimiser is imminent
+    /// (tau* <= `within`); a later threat is left to the h row until it comes closer, so the
+    /// filter never trades the pass it is making for the next one.
+    Imminent {
+        /// The look-ahead (s), finite and > 0.
+        within: f64,
+    },
+}
+
+impl Default for Recovery {
+    fn default() -> Self {
+        Recovery::Imminent { within: 1.0 }
+    }
+}
+
+/// Settings of [`BarrierFilter`]; `Default` is the project's default filter.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BarrierSettings {
+    /// alpha_V > 0 (1/s): grad V_i . (f + u) + alpha_V V_i >= 0 for every obstacle i.
+    pub value_gain: f64,
+    /// alpha_h > 0 (1/s): grad h_i . (f + u) + alpha_h h_i >= 0 where the h row is used.
+    pub safety_gain: f64,
+    /// The recovery margin (length unit, finite, >= 0). Obstacle i enters recovery at a tick
+    /// with V_i(x) < 0 and leaves it at a tick with V_i(x) >= `safety_margin`; in recovery the
+    /// filter adds the h row of obstacle i and drives V_i up to the margin (its V row is on
+    /// V_i - margin), so that a recovered state's future clears the obstacle by the margin rather
+    /// than grazing it (an integrator's or a held command's straight steps cut into a grazed
+    /// obstacle). Outside recovery there is no h row, so a state whose nominal future is safe
+    /// passes through unchanged. Default 0.01.
+    pub safety_margin: f64,
+    /// The optional Lyapunov row with its slack (Eq. qp-safety1).
+    pub lyapunov: Option<LyapunovSlack>,
+    /// How the filter leaves {V < 0}.
+    pub recovery: Recovery,
+    /// Fallback when the rows are infeasible (priority: every h row, then the V rows, then the
+    /// Lyapunov row).
+    pub infeasible: InfeasiblePolicy,
+}
+
+impl Default for BarrierSettings {
+    fn default() -> Self {
+        Self {
+            value_gain: 1.0,
+            safety_gain: 3.0,
+            safety_margin: 0.01,
+            lyapunov: None,
+            recovery: Recovery::default(),
+            infeasible: InfeasiblePolicy::Priority,
+        }
+    }
+}
+
+/// What the filter remembers between ticks.
+struct Memory<const N: usize> {
+    /// Bit i: obstacle i is in recovery (entered at V_i < 0, left at V_i >= margin).
+    recovering: u32,
+    /// Clarabel, set up once, for ticks whose active rows exceed the exact solver's [`MAX_ROWS`].
+    clarabel: Option<ClarabelQp<N>>,
+    /// The rows of a Clarabel solve (padded with rows that always hold).
+    padded: Vec<Constraint<N>>,
+}
+
+/// The project's default safety filter over k obstacles (Sec. "Saddle point removal", extended):
+///
+/// min ||u||^2 / 2 (+ w delta^2)  s.t. for every obstacle i
+///   grad V_i . (f + u) + alpha_V V_i >= 0              (CBF on V_i, Eq. qp-safety)
+///   grad h_i . (f + u) + alpha_h h_i >= 0  where V_i < margin   (CBF on h_i)
+/// and optionally grad V_L . (f + u) + alpha_VL V_L <= delta, delta >= 0 (Eq. qp-safety1).
+///
+/// Each obstacle has its own value function V_i (built on the same DS), whose DS and safety
+/// function the filter uses, so f, V and h always match. Guarantees (docs/math.md, "One filter
+/// over k obstacles"): a state whose nominal future is safe for every obstacle passes through
+/// unchanged (u = 0, `Passthrough`); from V_i >= 0 the V row keeps V_i >= 0, hence h_i >= 0; from
+/// V_i < 0 outside the obstacle the h row keeps h_i >= 0. The QP is solved exactly while at most
+/// [`MAX_ROWS`] rows are active (active-set growth from the violated rows: the minimiser over a
+/// subset of the rows that satisfies every row is the minimiser), by Clarabel (set up once, held
+/// by the filter) beyond. Obstacles can be moved between ticks through [`BarrierFilter::values_mut`].
+///
+/// The tick allocates nothing on the exact path; the filter keeps a little state (the committed
+/// recovery direction, see [`Recovery`]) behind a mutex, cleared by [`BarrierFilter::reset`].
+pub struct BarrierFilter<V, const N: usize> {
+    values: Vec<V>,
+    settings: BarrierSettings,
+    memory: Mutex<Memory<N>>,
+}
+
+impl<V, const N: usize> BarrierFilter<V, N>
+where
+    V: ValueFunction<N> + ValueInputs<N>,
+{
+    /// The filter over one value function per obstacle (1 to [`MAX_OBSTACLES`]), all built on
+    /// the same DS (checked: same attractor and the same f at the attractor and one unit along
+    /// each axis from it); gains positive, margin finite and >= 0.
+    pub fn new(values: Vec<V>, settings: BarrierSettings) -> Result<Self, Error> {
+        check_gain("value gain alpha_V", settings.value_gain)?;
+        check_gain("safety gain alpha_h", settings.safety_gain)?;
+        if !settings.safety_margin.is_finite() {
+            return Err(Error::NotFinite {
+                what: "safety margin",
+            });
+        }
+        if settings.safety_margin < 0.0 {
+            return Err(Error::Negative {
+                what: "safety margin",
+                value: settings.safety_margin,
+            });
+        }
+        if let Recovery::Imminent { within } = settings.recovery {
+            check_gain("recovery look-ahead", within)?;
+        }
+        if let Some(l) = settings.lyapunov {
+            check_gain("Lyapunov gain alpha_VL", l.gain)?;
+            check_gain("slack weight w", l.weight)?;
+        }
+        if values.is_empty() || values.len() > MAX_OBSTACLES {
+            return Err(Error::RowCount {
+                expected: MAX_OBSTACLES,
+                found: values.len(),
+                context: "BarrierFilter::new takes 1 to MAX_OBSTACLES value functions",
+            });
+        }
+        check_same_ds(&values)?;
+        let rows = total_rows(values.len(), settings.lyapunov.is_some());
+        let clarabel = if rows > MAX_ROWS {
+            Some(ClarabelQp::new(rows, settings.lyapunov.map(|l| l.weight))?)
+        } else {
+            None
+        };
+        Ok(Self {
+            values,
+            settings,
+            memory: Mutex::new(Memory {
+                recovering: 0,
+                clarabel,
+                padded: Vec::with_capacity(rows),
+            }),
+        })
+    }
+}
+
+impl<V, const N: usize> BarrierFilter<V, N> {
+    /// The value functions, one per obstacle.
+    pub fn values(&self) -> &[V] {
+        &self.values
+    }
+
+    /// The value functions, to move obstacle k between ticks (quasi-static moving obstacles:
+    /// e.g. `ClosedFormValue::set_safety`). Replacing the DS of one of them is not checked
+    /// again: keep every value function on the same DS.
+    pub fn values_mut(&mut self) -> &mut [V] {
+        &mut self.values
+    }
+
+    /// The settings.
+    pub fn settings(&self) -> &BarrierSettings {
+        &self.settings
+    }
+
+    /// Forgets which obstacles are in recovery: call before a new run from another state.
+    pub fn reset(&self) {
+        self.memory_lock().recovering = 0;
+    }
+
+    fn memory_lock(&self) -> std::sync::MutexGuard<'_, Memory<N>> {
+        // A panic while the lock was held cannot leave the memory inconsistent (it is plain
+        // data, rewritten every tick), so a poisoned lock is used as it is.
+        self.memory
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+    }
+}
+
+fn total_rows(obstacles: usize, slack: bool) -> usize {
+    2 * obstacles + if slack { 2 } else { 0 }
+}
+
+/// Every value function must be built on the same DS: same attractor, same f at the attractor
+/// and one unit along each axis from it (exact for copies of one model).
+fn check_same_ds<const N: usize, V: ValueInputs<N>>(values: &[V]) -> Result<(), Error> {
+    let first = values[0].ds();
+    let attractor = first.attractor();
+    for (k, v) in values.iter().enumerate().skip(1) {
+        let ds = v.ds();
+        let mut same = ds.attractor() == attractor;
+        for j in 0..=N {
+            let mut p = *attractor;
+            if j < N {
+                p[j] += 1.0;
+            }
+            same &= ds.velocity(&p) == first.velocity(&p);
+        }
+        if !same {
+            return Err(Error::MismatchedDs { obstacle: k });
+        }
+    }
+    Ok(())
+}
+
+/// The rows of one tick, in priority order (h rows, V rows, Lyapunov rows), on the stack.
+struct Rows<const N: usize> {
+    rows: [Constraint<N>; MAX_FILTER_ROWS],
+    len: usize,
+}
+
+impl<const N: usize> Rows<N> {
+    fn new() -> Self {
+        Self {
+            rows: [Constraint {
+                normal: SVector::zeros(),
+                slack: 0.0,
+                bound: 0.0,
+            }; MAX_FILTER_ROWS],
+            len: 0,
+        }
+    }
+
+    fn push(&mut self, row: Constraint<N>) {
+        self.rows[self.len] = row;
+        self.len += 1;
+    }
+
+    fn as_slice(&self) -> &[Constraint<N>] {
+        &self.rows[..self.len]
+    }
+}
+
+/// One obstacle's samples at the tick's state.
+#[derive(Clone, Copy)]
+struct Term<const N: usize> {
+    value: f64,
+    value_gradient: SVector<f64, N>,
+    time: f64,
+    safety: f64,
+    safety_gradient: SVector<f64, N>,
+}
+
+impl<const N: usize, V> SafetyFilter<N> for BarrierFilter<V, N>
+where
+    V: ValueFunction<N> + ValueInputs<N>,
+{
+    fn filter(&self, x: &SVector<f64, N>) -> Result<FilterOutcome<N>, Error> {
+        check_state(x)?;
+        let ds = self.values[0].ds();
+        let f = nominal_velocity(ds, x)?;
+        let s = &self.settings;
+        let mut terms = [Term {
+            value: 0.0,
+            value_gradient: SVector::zeros(),
+            time: 0.0,
+            safety: 0.0,
+            safety_gradient: SVector::zeros(),
+        }; MAX_OBSTACLES];
+        let k = self.values.len();
+        for (term, v) in terms.iter_mut().zip(&self.values) {
+            let sample = value_sample(v, x)?;
+            let h = safety_sample(v.safety(), x)?;
+            *term = Term {
+                value: sample.value,
+                value_gradient: sample.gradient,
+                time: sample.minimiser.time,
+                safety: h.value,
+                safety_gradient: h.gradient,
+            };
+        }
+        let terms = &terms[..k];
+        let value = terms.iter().fold(f64::INFINITY, |m, t| m.min(t.value));
+        let safety = terms.iter().fold(f64::INFINITY, |m, t| m.min(t.safety));
+
+        let mut memory = self.memory_lock();
+        let mut rows = Rows::new();
+        for (i, t) in terms.iter().enumerate() {
+            if t.value < 0.0 {
+                memory.recovering |= 1 << i;
+            } else if t.value >= s.safety_margin {
+                memory.recovering &= !(1 << i);
+            }
+        }
+        let recovering = memory.recovering;
+        for (_, t) in terms
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| recovering & (1 << i) != 0)
+        {
+            rows.push(
+                Barrier {
+                    value: t.safety - s.safety_margin,
+                    gradient: t.safety_gradient,
+                    gain: s.safety_gain,
+                }
+                .constraint(&f),
+            );
+        }
+        for (i, t) in terms.iter().enumerate() {
+            let target = if recovering & (1 << i) != 0 {
+                t.value - s.safety_margin
+            } else {
+                t.value
+            };
+            if let Recovery::Imminent { within } = s.recovery {
+                if target < 0.0 && t.time > within {
+                    continue;
+                }
+            }
+            rows.push(
+                Barrier {
+                    value: target,
+                    gradient: t.value_gradient,
+                    gain: s.value_gain,
+                }
+                .constraint(&f),
+            );
+        }
+        if let Some(l) = s.lyapunov {
+            let (lyapunov, gradient) = ds.certificate().lyapunov_and_gradient(x);
+            if !(lyapunov.is_finite() && all_finite(&gradient)) {
+                return Err(Error::NotFinite {
+                    what: "V_L(x) or grad V_L(x)",
+                });
+            }
+            rows.push(Constraint {
+                normal: -gradient,
+                slack: 1.0,
+                bound: gradient.dot(&f) + l.gain * lyapunov,
+            });
+            rows.push(Constraint {
+                normal: SVector::zeros(),
+                slack: 1.0,
+                bound: 0.0,
+            });
+        }
+        let weight = s.lyapunov.map(|l| l.weight);
+        let solved = solve_rows(&mut memory, rows.as_slice(), weight, s.infeasible, &f)?;
+        outcome(f, solved, Some(value), safety)
+    }
+}
+
+/// Solves the QP over `rows` (priority order) exactly while few rows are active, by Clarabel
+/// beyond, and applies the infeasibility policy. Returns (u, delta, status).
+fn solve_rows<const N: usize>(
+    memory: &mut Memory<N>,
+    rows: &[Constraint<N>],
+    slack_weight: Option<f64>,
+    policy: InfeasiblePolicy,
+    nominal: &SVector<f64, N>,
+) -> Result<(SVector<f64, N>, f64, FilterStatus), Error> {
+    match solve_all(memory, rows, slack_weight)? {
+        Some(s) => {
+            let status = if s.active == 0 {
+                FilterStatus::Passthrough
+            } else {
+                FilterStatus::Corrected
+            };
+            Ok((s.correction, s.slack, status))
+        }
+        None => match policy {
+            InfeasiblePolicy::Priority => {
+                for kept in (0..rows.len()).rev() {
+                    if let Some(s) = solve_all(memory, &rows[..kept], slack_weight)? {
+                        let fallback = Fallback::Priority { kept };
+                        return Ok((s.correction, s.slack, FilterStatus::Infeasible { fallback }));
+                    }
+                }
+                let fallback = Fallback::Priority { kept: 0 };
+                Ok((SVector::zeros(), 0.0, FilterStatus::Infeasible { fallback }))
+            }
+            InfeasiblePolicy::Stop => Ok((
+                -nominal,
+                0.0,
+                FilterStatus::Infeasible {
+                    fallback: Fallback::Stop,
+                },
+            )),
+        },
+    }
+}
+
+/// min ||u||^2 / 2 (+ w delta^2) over `rows`: `None` when infeasible. Exact by active-set growth
+/// (start from the rows the nominal violates; solve exactly over the working set; add the rows
+/// its solution violates) while the working set has at most [`MAX_ROWS`] rows; Clarabel over all
+/// rows beyond.
+fn solve_all<const N: usize>(
+    memory: &mut Memory<N>,
+    rows: &[Constraint<N>],
+    slack_weight: Option<f64>,
+) -> Result<Option<QpSolution<N>>, Error> {
+    let zero = SVector::<f64, N>::zeros();
+    let mut working = [0usize; MAX_ROWS];
+    let mut len = 0;
+    let mut u = zero;
+    let mut delta = 0.0;
+    let mut active = 0;
+    loop {
+        let mut added = false;
+        for (i, r) in rows.iter().enumerate() {
+            if working[..len].contains(&i) {
+                continue;
+            }
+            let violation = r.violation(&u, delta);
+            let scale = 1.0 + r.bound.abs() + r.normal.norm() * u.norm() + (r.slack * delta).abs();
+            if violation > PASS_TOL * scale {
+                if len == MAX_ROWS {
+                    return solve_clarabel(memory, rows);
+                }
+                working[len] = i;
+                len += 1;
+                added = true;
+            }
+        }
+        if !added {
+            return Ok(Some(QpSolution {
+                correction: u,
+                slack: delta,
+                active,
+            }));
+        }
+        let mut subset = [Constraint {
+            normal: zero,
+            slack: 0.0,
+            bound: 0.0,
+        }; MAX_ROWS];
+        for (slot, &i) in subset.iter_mut().zip(&working[..len]) {
+            *slot = rows[i];
+        }
+        // A subset that is infeasible makes the whole set infeasible.
+        let Some(s) = solve_small(&subset[..len], slack_weight) else {
+            return Ok(None);
+        };
+        u = s.correction;
+        delta = s.slack;
+        active = s.active;
+    }
+}
+
+/// The QP over every row by Clarabel (set up once for the filter's full row count; missing rows
+/// padded with 0 . u >= -1, which always holds).
+fn solve_clarabel<const N: usize>(
+    memory: &mut Memory<N>,
+    rows: &[Constraint<N>],
+) -> Result<Option<QpSolution<N>>, Error> {
+    let Memory {
+        clarabel, padded, ..
+    } = memory;
+    let Some(qp) = clarabel.as_mut() else {
+        return Err(Error::RowCount {
+            expected: MAX_ROWS,
+            found: rows.len(),
+            context: "the exact solver takes at most MAX_ROWS active rows",
+        });
+    };
+    padded.clear();
+    padded.extend_from_slice(rows);
+    padded.resize(
+        qp.rows(),
+        Constraint {
+            normal: SVector::zeros(),
+            slack: 0.0,
+            bound: -1.0,
+        },
+    );
+    qp.solve(padded)
+}
