@@ -3,8 +3,9 @@
 //! The filtered system x_dot = f(x) + u(x) (paper, Sec. "The Safety Filter") is integrated either
 //! with classical RK4 at a fixed step, the filter evaluated at every stage ([`simulate`]), or as a
 //! sampled-data loop: the filter runs at a control rate and its output is held (zero-order hold)
-//! while the plant is integrated at a finer step ([`simulate_sampled`]). Traces record every step
-//! and the lowest h met at any RK4 stage ([`Trace::lowest_safety`]);
+//! while the plant is integrated at a finer step ([`simulate_sampled`]). With moving obstacles,
+//! [`simulate_moving`] moves them to each RK4 stage's time before the filter sees the state.
+//! Traces record every step and the lowest h met at any RK4 stage ([`Trace::lowest_safety`]);
 //! [`Metrics`] computes the numbers of Table I (intervention rate, total effort, peak correction,
 //! path deviation) and of the SE(3) table (intervention lead, correction-active fraction, boundary
 //! distance, RMS command jerk), plus minimum h and goal reaching.
@@ -38,6 +39,6 @@ mod sim;
 
 pub use metrics::{MetricSettings, Metrics};
 pub use sim::{
-    simulate, simulate_sampled, Error, Hold, LowestSafety, RunOutcome, RunSettings, Sample,
-    SampledSettings, Trace, MAX_STEPS,
+    simulate, simulate_moving, simulate_sampled, Error, Hold, LowestSafety, RunOutcome,
+    RunSettings, Sample, SampledSettings, Trace, MAX_STEPS,
 };

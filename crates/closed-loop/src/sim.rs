@@ -457,6 +457,8 @@ fn non_finite<const N: usize>(s: &Sample<N>) -> Option<&'static str> {
 /// Settings are checked first ([`RunSettings::validate`]; at most [`MAX_STEPS`] steps); the trace
 /// grows as the run goes. A filter error ends the run with [`RunOutcome::Failed`], a NaN or
 /// infinite stage state, command or h with [`RunOutcome::NotFinite`].
+///
+/// This is [`simulate_moving`] with obstacles that do not move.
 pub fn simulate<const N: usize, D, F>(
     ds: &D,
     filter: &F,
@@ -467,6 +469,35 @@ where
     D: DynamicalSystem<N> + ?Sized,
     F: SafetyFilter<N> + ?Sized,
 {
+    let mut filter = filter;
+    simulate_moving(ds, &mut filter, x0, settings, |_, _| Ok::<(), Error>(()))
+}
+
+/// [`simulate`] with obstacles that move: `move_obstacles(filter, t)` is called before every
+/// filter evaluation, at the step start and at every RK4 stage with the stage's time t (t,
+/// t + step / 2 twice, t + step), so that the tick sees the obstacles where they are at that time
+/// (the paper's quasi-static use: the obstacle pose is updated and V re-evaluated, e.g. by the value
+/// function's `set_safety`). The recorded h and [`Trace::lowest_safety`] are those of the filter's
+/// ticks, so they are measured against the moved obstacles; calls come in time order, each stage
+/// time at most `step / 2` after the previous one (the second stage repeats the first's time).
+///
+/// Settings are checked first, as by [`simulate`]; a filter error ends the run with
+/// [`RunOutcome::Failed`], a non-finite state, command or h with [`RunOutcome::NotFinite`]. An
+/// error of `move_obstacles` (the obstacles cannot be placed where they are at t, e.g. a value
+/// function refuses an obstacle over the attractor, Assumption 3) is not an outcome of the closed
+/// loop: it stops the simulation and is returned as it is.
+pub fn simulate_moving<const N: usize, D, F, E>(
+    ds: &D,
+    filter: &mut F,
+    x0: SVector<f64, N>,
+    settings: &RunSettings,
+    mut move_obstacles: impl FnMut(&mut F, f64) -> Result<(), E>,
+) -> Result<Trace<N>, E>
+where
+    D: DynamicalSystem<N> + ?Sized,
+    F: SafetyFilter<N> + ?Sized,
+    E: From<Error>,
+{
     let steps = settings.steps()?;
     check_state(&x0)?;
     let attractor = *ds.attractor();
@@ -476,6 +507,7 @@ where
     let mut reached = None;
     for k in 0..=steps {
         let t = k as f64 * h;
+        move_obstacles(filter, t)?;
         let tick = match filter.filter(&x) {
             Ok(tick) => tick,
             Err(error) => return Ok(run.stopped(t, Stop::Filter(error))),
@@ -497,17 +529,21 @@ where
             break;
         }
         let k1 = tick.command;
-        // One RK4 stage: the filter's command at y, h(y) noted as a candidate minimum.
-        let mut stage = |y: SVector<f64, N>, time: f64| -> Result<SVector<f64, N>, Stop> {
+        // One RK4 stage: the obstacles moved to `time`, the filter's command at y, h(y) noted as a
+        // candidate minimum. An error of the move is kept apart: it is returned, not an outcome.
+        let mut stage = |y: SVector<f64, N>, time: f64| -> Result<SVector<f64, N>, Moved<E>> {
             if !finite(&y) {
-                return Err(Stop::NotFinite("RK4 stage state"));
+                return Err(Moved::Stop(Stop::NotFinite("RK4 stage state")));
             }
-            let o = filter.filter(&y).map_err(Stop::Filter)?;
+            move_obstacles(filter, time).map_err(Moved::Update)?;
+            let o = filter
+                .filter(&y)
+                .map_err(|e| Moved::Stop(Stop::Filter(e)))?;
             if !finite(&o.command) {
-                return Err(Stop::NotFinite("command"));
+                return Err(Moved::Stop(Stop::NotFinite("command")));
             }
             if !o.safety.is_finite() {
-                return Err(Stop::NotFinite("safety value h"));
+                return Err(Moved::Stop(Stop::NotFinite("safety value h")));
             }
             run.observe(o.safety, time, &y);
             Ok(o.command)
@@ -520,15 +556,23 @@ where
             if finite(&next) {
                 Ok(next)
             } else {
-                Err(Stop::NotFinite("state"))
+                Err(Moved::Stop(Stop::NotFinite("state")))
             }
         })();
         match step {
             Ok(next) => x = next,
-            Err(stop) => return Ok(run.stopped(t, stop)),
+            Err(Moved::Stop(stop)) => return Ok(run.stopped(t, stop)),
+            Err(Moved::Update(error)) => return Err(error),
         }
     }
     Ok(run.finish(reached, &attractor, settings.stall_speed))
+}
+
+/// Why an RK4 step of [`simulate_moving`] did not complete: the run stops, or the obstacles could
+/// not be moved.
+enum Moved<E> {
+    Stop(Stop),
+    Update(E),
 }
 
 fn sample<const N: usize>(time: f64, state: SVector<f64, N>, tick: &FilterOutcome<N>) -> Sample<N> {
