@@ -15,6 +15,16 @@ const ALLOWED: &[(&str, &[&str])] = &[
     ("datasets", &[]),
     ("ds-learn", &["ds-models"]),
     (
+        "liveness",
+        &[
+            "geometry",
+            "ds-models",
+            "reach-value",
+            "safety-qp",
+            "closed-loop",
+        ],
+    ),
+    (
         "xtask",
         &[
             "geometry",
@@ -24,6 +34,7 @@ const ALLOWED: &[(&str, &[&str])] = &[
             "closed-loop",
             "datasets",
             "ds-learn",
+            "liveness",
         ],
     ),
 ];
@@ -36,6 +47,7 @@ const PURE: &[(&str, &[&str])] = &[
     ("reach-value", &[]),
     ("safety-qp", &[]),
     ("closed-loop", &[]),
+    ("liveness", &[]),
     // Scoped threads for independent, deterministically combined candidate fits.
     ("ds-learn", &["std::thread"]),
 ];
