@@ -138,6 +138,18 @@ const CASES: &[(&[&str], Expect)] = {
         (&["reproduce-paper", "--only"], Exact("error: --only: missing value")),
         (&["reproduce-paper", "--only", "nope", "--out", "{dir}/new"], Exact("error: --only: unknown output id `nope`; known: spiral-landscape, table1, headon, main-a, main-b, main-c")),
         (&["tidy", "extra"], Usage("error: unexpected argument `extra`", "tidy")),
+        // The liveness benchmark: flags checked before any run.
+        (&["liveness", "--runs-per-family", "0"], Exact("error: --runs-per-family: expected an integer from 1 to 10000000, found `0`")),
+        (&["liveness", "--runs-per-family", "10000001"], Exact("error: --runs-per-family: expected an integer from 1 to 10000000, found `10000001`")),
+        (&["liveness", "--seed", "-3"], Exact("error: --seed: expected a non-negative integer, found `-3`")),
+        (&["liveness", "--threads", "0"], Exact("error: --threads: expected an integer from 1 to 256, found `0`")),
+        (&["liveness", "--families", "spiral,bogus"], Exact("error: --families: unknown family `bogus`; known: spiral, linear, lpvds, node, moving, sampled")),
+        (&["liveness", "--families", "spiral,,linear"], Exact("error: --families: unknown family ``; known: spiral, linear, lpvds, node, moving, sampled")),
+        (&["liveness", "--families", "node,node"], Exact("error: --families: family `node` given twice")),
+        (&["liveness", "--families"], Exact("error: --families: missing value")),
+        (&["liveness", "--bogus"], Usage("error: unknown option `--bogus`", "liveness [--runs-per-family")),
+        (&["liveness", "--out", "{dir}/afile"], Exact("error: --out: {dir}/afile: is not a folder")),
+        (&["liveness", "--out", "{dir}/afile/sub"], Exact("error: --out: {dir}/afile: is not a folder, so {dir}/afile/sub cannot be created")),
         (&["frobnicate"], Usage("error: unknown command `frobnicate`", "train-node [--shape")),
         // Output paths, checked before any work.
         (&["fit-lpvds", "--out", "{dir}/folder"], Exact("error: --out: {dir}/folder: is a folder, expected a file")),
@@ -178,8 +190,13 @@ fn guarded(args: &[&str], dir: &str) -> Vec<String> {
         if ["fit-lpvds", "train-node", "reproduce-paper"].contains(&command.as_str()) {
             guard("--data-dir", format!("{dir}/data"));
         }
-        if command == "reproduce-paper" {
+        if command == "reproduce-paper" || command == "liveness" {
             guard("--out", format!("{dir}/guard"));
+        }
+        if command == "liveness" {
+            // Should a case be accepted by mistake, it runs one scene, not the default benchmark.
+            guard("--families", "spiral".to_string());
+            guard("--runs-per-family", "1".to_string());
         }
     }
     out

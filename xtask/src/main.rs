@@ -5,6 +5,7 @@
 mod contour;
 mod figures;
 mod learn;
+mod liveness;
 mod options;
 mod plot;
 mod staged;
@@ -40,9 +41,10 @@ const OTHER_USAGE: &str = "  tidy
 /// The usage text of every command.
 fn usage() -> String {
     format!(
-        "usage: cargo xtask <command> [options]\n\ncommands:\n{REPRODUCE_USAGE}\n{}\n{}\n{OTHER_USAGE}",
+        "usage: cargo xtask <command> [options]\n\ncommands:\n{REPRODUCE_USAGE}\n{}\n{}\n{}\n{OTHER_USAGE}",
         learn::USAGE,
-        train::USAGE
+        train::USAGE,
+        liveness::USAGE
     )
 }
 
@@ -106,6 +108,7 @@ fn run(args: &[String]) -> Result<()> {
         "reproduce-paper" => reproduce_paper(rest),
         "fit-lpvds" => learn::fit_lpvds_command(rest),
         "train-node" => train::train_node_command(rest),
+        "liveness" => liveness::liveness_command(rest),
         "tidy" => {
             let mut opts = Options::new(rest, OTHER_USAGE);
             if let Some(flag) = opts.flag()? {
