@@ -8,3 +8,4 @@ mod bad_input;
 mod common;
 mod moving;
 mod scenes;
+mod targets;
