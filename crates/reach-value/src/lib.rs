@@ -192,6 +192,12 @@ pub trait ValueInputs<const N: usize> {
     fn ds(&self) -> &Self::Ds;
     /// The safety function whose minimum along the rollout V is.
     fn safety(&self) -> &Self::Safety;
+    /// The velocity at which the obstacle is predicted to move (state length unit / s): zero for
+    /// a static obstacle (the default), [`MovingObstacle::velocity`] for a moving one. A filter's
+    /// CBF on h adds dh/dt = -grad h . v (docs/math.md, "Moving obstacles").
+    fn obstacle_velocity(&self) -> SVector<f64, N> {
+        SVector::zeros()
+    }
 }
 
 impl<const N: usize, T: ValueInputs<N> + ?Sized> ValueInputs<N> for &T {
@@ -202,6 +208,9 @@ impl<const N: usize, T: ValueInputs<N> + ?Sized> ValueInputs<N> for &T {
     }
     fn safety(&self) -> &Self::Safety {
         (**self).safety()
+    }
+    fn obstacle_velocity(&self) -> SVector<f64, N> {
+        (**self).obstacle_velocity()
     }
 }
 

@@ -220,4 +220,7 @@ impl<V: ValueInputs<N>, const N: usize> ValueInputs<N> for MovingObstacle<V, N> 
     fn safety(&self) -> &Self::Safety {
         self.value.safety()
     }
+    fn obstacle_velocity(&self) -> SVector<f64, N> {
+        self.velocity.velocity
+    }
 }

@@ -3,7 +3,7 @@
 
 use crate::clarabel_qp::ClarabelQp;
 use crate::filters::{
-    check_gain, check_state, nominal_velocity, outcome, safety_sample, value_sample,
+    check_gain, check_state, nominal_velocity, outcome, safety_sample, timed_value_sample,
 };
 use crate::filters::{FilterOutcome, FilterStatus, InfeasiblePolicy, SafetyFilter};
 use crate::qp::{solve_small, Barrier, Constraint, QpSolution, MAX_ROWS};
@@ -272,9 +272,13 @@ impl<const N: usize> Rows<N> {
 struct Term<const N: usize> {
     value: f64,
     value_gradient: SVector<f64, N>,
+    /// dV_i/dt at fixed x (a moving obstacle's prediction; 0 when static).
+    value_rate: f64,
     time: f64,
     safety: f64,
     safety_gradient: SVector<f64, N>,
+    /// dh_i/dt at fixed x = -grad h_i . v_i.
+    safety_rate: f64,
 }
 
 impl<const N: usize, V> SafetyFilter<N> for BarrierFilter<V, N>
@@ -289,20 +293,31 @@ where
         let mut terms = [Term {
             value: 0.0,
             value_gradient: SVector::zeros(),
+            value_rate: 0.0,
             time: 0.0,
             safety: 0.0,
             safety_gradient: SVector::zeros(),
+            safety_rate: 0.0,
         }; MAX_OBSTACLES];
         let k = self.values.len();
         for (term, v) in terms.iter_mut().zip(&self.values) {
-            let sample = value_sample(v, x)?;
+            let timed = timed_value_sample(v, x)?;
+            let sample = timed.sample;
             let h = safety_sample(v.safety(), x)?;
+            let velocity = v.obstacle_velocity();
+            if !all_finite(&velocity) {
+                return Err(Error::NotFinite {
+                    what: "obstacle velocity",
+                });
+            }
             *term = Term {
                 value: sample.value,
                 value_gradient: sample.gradient,
+                value_rate: timed.time_derivative,
                 time: sample.minimiser.time,
                 safety: h.value,
                 safety_gradient: h.gradient,
+                safety_rate: -h.gradient.dot(&velocity),
             };
         }
         let terms = &terms[..k];
@@ -324,14 +339,13 @@ where
             .enumerate()
             .filter(|(i, _)| recovering & (1 << i) != 0)
         {
-            rows.push(
-                Barrier {
-                    value: t.safety - s.safety_margin,
-                    gradient: t.safety_gradient,
-                    gain: s.safety_gain,
-                }
-                .constraint(&f),
-            );
+            rows.push(timed_row(
+                t.safety - s.safety_margin,
+                t.safety_gradient,
+                t.safety_rate,
+                s.safety_gain,
+                &f,
+            ));
         }
         for (i, t) in terms.iter().enumerate() {
             let target = if recovering & (1 << i) != 0 {
@@ -344,14 +358,13 @@ where
                     continue;
                 }
             }
-            rows.push(
-                Barrier {
-                    value: target,
-                    gradient: t.value_gradient,
-                    gain: s.value_gain,
-                }
-                .constraint(&f),
-            );
+            rows.push(timed_row(
+                target,
+                t.value_gradient,
+                t.value_rate,
+                s.value_gain,
+                &f,
+            ));
         }
         if let Some(l) = s.lyapunov {
             let (lyapunov, gradient) = ds.certificate().lyapunov_and_gradient(x);
@@ -375,6 +388,25 @@ where
         let solved = solve_rows(&mut memory, rows.as_slice(), weight, s.infeasible, &f)?;
         outcome(f, solved, Some(value), safety)
     }
+}
+
+/// The row grad b . (f + u) + db/dt + a b >= 0 of a barrier b whose obstacle may move (db/dt at
+/// fixed x; 0 for a static obstacle: the row of Eq. qp-safety).
+fn timed_row<const N: usize>(
+    value: f64,
+    gradient: SVector<f64, N>,
+    rate: f64,
+    gain: f64,
+    nominal: &SVector<f64, N>,
+) -> Constraint<N> {
+    let mut row = Barrier {
+        value,
+        gradient,
+        gain,
+    }
+    .constraint(nominal);
+    row.bound -= rate;
+    row
 }
 
 /// Solves the QP over `rows` (priority order) exactly while few rows are active, by Clarabel

@@ -5,7 +5,7 @@ use crate::Error;
 use ds_models::{all_finite, DynamicalSystem};
 use geometry::{SafetyFunction, SafetyValue};
 use nalgebra::SVector;
-use reach_value::{ValueFunction, ValueSample};
+use reach_value::{TimedSample, ValueFunction, ValueSample};
 
 /// What a filter did this tick.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -186,12 +186,21 @@ pub(crate) fn value_sample<const N: usize>(
     value: &(impl ValueFunction<N> + ?Sized),
     x: &SVector<f64, N>,
 ) -> Result<ValueSample<N>, Error> {
-    let v = value.evaluate(x)?;
-    if v.value.is_finite() && all_finite(&v.gradient) {
-        Ok(v)
+    timed_value_sample(value, x).map(|t| t.sample)
+}
+
+/// V(x), grad V(x) and dV/dt at fixed x (a moving obstacle's; 0 for a static one), checked finite.
+pub(crate) fn timed_value_sample<const N: usize>(
+    value: &(impl ValueFunction<N> + ?Sized),
+    x: &SVector<f64, N>,
+) -> Result<TimedSample<N>, Error> {
+    let t = value.evaluate_timed(x)?;
+    let v = &t.sample;
+    if v.value.is_finite() && all_finite(&v.gradient) && t.time_derivative.is_finite() {
+        Ok(t)
     } else {
         Err(Error::NotFinite {
-            what: "V(x) or grad V(x)",
+            what: "V(x), grad V(x) or dV/dt",
         })
     }
 }

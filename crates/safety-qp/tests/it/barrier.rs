@@ -488,3 +488,76 @@ fn in_three_dimensions_every_row_holds_after_the_tick() {
     }
     assert!(corrected > 20, "{corrected}");
 }
+
+#[test]
+fn a_moving_obstacle_adds_its_rates_to_the_rows() {
+    use reach_value::{HorizonCap, MovingObstacle, ValueInputs};
+    let ds = SpiralDs::new(SpiralSettings {
+        decay_rate: 0.5,
+        angular_rate: 2.0,
+        attractor: Vector2::zeros(),
+    })
+    .unwrap();
+    let uncapped = ClosedFormSettings {
+        cap: HorizonCap::Off,
+        ..ClosedFormSettings::default()
+    };
+    let ball = Translated::new(
+        Ball::new(Vector2::new(1.0, 0.5), 0.3).unwrap(),
+        Vector2::zeros(),
+    )
+    .unwrap();
+    let value = ClosedFormValue::new(&ds, ball, uncapped).unwrap();
+    let still = MovingObstacle::new(value.clone(), Vector2::zeros()).unwrap();
+    let velocity = Vector2::new(-0.4, 0.3);
+    let moving = MovingObstacle::new(value.clone(), velocity).unwrap();
+    assert_eq!(moving.obstacle_velocity(), velocity);
+    let settings = BarrierSettings::default();
+    let static_filter = BarrierFilter::new(vec![&value], settings).unwrap();
+    let still_filter = BarrierFilter::new(vec![&still], settings).unwrap();
+    let moving_filter = BarrierFilter::new(vec![&moving], settings).unwrap();
+    let mut rng = SmallRng::seed_from_u64(125);
+    let (mut passed, mut corrected) = (0, 0);
+    for _ in 0..400 {
+        let x = state(&mut rng);
+        if ball.value(&x) <= 0.0 {
+            continue;
+        }
+        static_filter.reset();
+        still_filter.reset();
+        moving_filter.reset();
+        // A zero velocity is the static obstacle, tick for tick.
+        assert_eq!(
+            still_filter.filter(&x).unwrap(),
+            static_filter.filter(&x).unwrap()
+        );
+        let tick = moving_filter.filter(&x).unwrap();
+        let timed = moving.evaluate_timed(&x).unwrap();
+        let (v, rate) = (timed.sample, timed.time_derivative);
+        if v.value >= 0.0 {
+            // Safe under the predicted motion: untouched.
+            assert_eq!(tick.status, FilterStatus::Passthrough, "x = {x:?}");
+            passed += 1;
+            continue;
+        }
+        if matches!(tick.status, FilterStatus::Infeasible { .. }) {
+            continue;
+        }
+        // In recovery: the h row with dh/dt = -grad h . v holds, and the V row with dV/dt when
+        // its minimiser is imminent.
+        let m = settings.safety_margin;
+        let h = ball.evaluate(&x);
+        let h_row = h.gradient.dot(&tick.command) - h.gradient.dot(&velocity)
+            + settings.safety_gain * (h.value - m);
+        assert!(h_row >= -1e-9, "x = {x:?}: h row {h_row}");
+        if v.minimiser.time <= 1.0 {
+            let v_row = v.gradient.dot(&tick.command) + rate + settings.value_gain * (v.value - m);
+            assert!(v_row >= -1e-9, "x = {x:?}: V row {v_row}");
+        }
+        corrected += 1;
+    }
+    assert!(
+        passed > 100 && corrected > 30,
+        "{passed} passed, {corrected} corrected"
+    );
+}
