@@ -36,6 +36,33 @@ pub enum Error {
         /// The lower bound found for min h over the eta-ball.
         clearance: f64,
     },
+    /// Assumption 3 fails for one obstacle of several ([`crate::RolloutValues`]): obstacle
+    /// `obstacle` (its index) reaches into the eta-ball around the attractor.
+    #[error("obstacle {obstacle} is not clear of the attractor: min h over the eta-ball is at most {clearance} (must be > 0)")]
+    ObstacleNotClear {
+        /// The index of the obstacle.
+        obstacle: usize,
+        /// The lower bound found for its min h over the eta-ball.
+        clearance: f64,
+    },
+    /// An index names no obstacle ([`crate::RolloutValues`] has `obstacles` of them).
+    #[error("no obstacle {index}: there are {obstacles}")]
+    NoObstacle {
+        /// The index given.
+        index: usize,
+        /// The number of obstacles.
+        obstacles: usize,
+    },
+    /// A buffer or input has the wrong length.
+    #[error("{what}: expected length {expected}, found {found}")]
+    DimensionMismatch {
+        /// The buffer or input.
+        what: &'static str,
+        /// The length required.
+        expected: usize,
+        /// The length given.
+        found: usize,
+    },
     /// The h_eta cap assumes a static obstacle: a value function that predicts obstacle motion
     /// needs `HorizonCap::Off` (docs/math.md, "Moving obstacles").
     #[error(

@@ -14,7 +14,10 @@
 //! - DS with a closed-form flow: [`ClosedFormValue`] (Sec. "Analytical DS");
 //! - any DS: [`RolloutValue`], adaptive Dormand-Prince 5(4) with dense output and the variational
 //!   equation dS/dt = J_f S for the gradient (Secs. "Neural ODE", "LPV-DS");
-//! - the smooth softmin over a sampled rollout of the SE(3) section: [`SoftminValue`].
+//! - the smooth softmin over a sampled rollout of the SE(3) section: [`SoftminValue`];
+//! - several obstacles of one DS on one shared rollout: [`RolloutValues`], each obstacle's V_i
+//!   bit for bit its own [`RolloutValue`]'s, at the cost of one integration (docs/math.md, "One
+//!   rollout for k obstacles").
 //!
 //! Following docs/math.md ("Horizon", "The h_eta cap"), the default horizon is the time-consistent Lyapunov-level one
 //! ([`HorizonRule::LyapunovLevel`]) with the h_eta cap ([`HorizonCap::EtaBall`]), so V is exactly
@@ -66,6 +69,7 @@ mod ode;
 mod rollout;
 mod scan;
 mod search;
+mod shared;
 mod softmin;
 
 pub use closed_form::{ClosedFormSettings, ClosedFormValue, MAX_GRID_INTERVALS, MAX_REFINEMENTS};
@@ -76,6 +80,7 @@ pub use landscape::{landscape, Grid, Landscape};
 pub use learned::LearnedValue;
 pub use moving::{MovingObstacle, Predictive};
 pub use rollout::{RolloutSettings, RolloutValue, MAX_SAMPLES_PER_STEP, MAX_STEPS};
+pub use shared::{ObstacleValue, RolloutValues, ValueSamples, MAX_OBSTACLES};
 pub use softmin::{
     softmin, Softmin, SoftminBracket, SoftminSettings, SoftminValue, MAX_SOFTMIN_SAMPLES,
 };

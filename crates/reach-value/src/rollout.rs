@@ -7,8 +7,8 @@ use crate::scan::{bracketed_root, Candidate, Tracker};
 use crate::search::{certify, Path, Probe, Search};
 use crate::{
     check_horizon, check_limit, check_search, check_state, check_tolerance, eta_cap,
-    validate_common, BoundHorizon, Error, Horizon, HorizonCap, MinimiserKind, TimedSample,
-    ValueFunction, ValueSample,
+    validate_common, BoundHorizon, Error, Horizon, HorizonCap, HorizonTime, MinimiserKind,
+    TimedSample, ValueFunction, ValueSample,
 };
 use ds_models::DynamicalSystem;
 use geometry::SafetyFunction;
@@ -90,7 +90,7 @@ pub struct RolloutValue<D, S> {
 
 /// The augmented state (x, S) of the variational equation.
 #[derive(Clone, Copy, Debug)]
-struct Augmented<const N: usize> {
+pub(crate) struct Augmented<const N: usize> {
     x: SVector<f64, N>,
     s: SMatrix<f64, N, N>,
 }
@@ -139,21 +139,7 @@ impl<D, S> RolloutValue<D, S> {
         D: DynamicalSystem<N>,
         S: SafetyFunction<N>,
     {
-        check_tolerance("relative_tolerance", settings.relative_tolerance)?;
-        check_tolerance("absolute_tolerance", settings.absolute_tolerance)?;
-        check_limit(
-            "samples_per_step",
-            settings.samples_per_step,
-            1,
-            MAX_SAMPLES_PER_STEP,
-        )?;
-        check_limit("max_steps", settings.max_steps, 1, MAX_STEPS)?;
-        check_search(
-            settings.max_refinements,
-            settings.time_tolerance,
-            settings.tie_tolerance,
-            settings.value_tolerance,
-        )?;
+        check_settings(&settings)?;
         let (bound, cap) = validate_common(&ds, &safety, &settings.horizon, settings.cap)?;
         Ok(Self {
             ds,
@@ -207,6 +193,26 @@ impl<D, S> RolloutValue<D, S> {
     }
 }
 
+/// Checks every setting of a rollout value function against its documented range (shared by
+/// [`RolloutValue`] and [`crate::RolloutValues`]).
+pub(crate) fn check_settings(settings: &RolloutSettings) -> Result<(), Error> {
+    check_tolerance("relative_tolerance", settings.relative_tolerance)?;
+    check_tolerance("absolute_tolerance", settings.absolute_tolerance)?;
+    check_limit(
+        "samples_per_step",
+        settings.samples_per_step,
+        1,
+        MAX_SAMPLES_PER_STEP,
+    )?;
+    check_limit("max_steps", settings.max_steps, 1, MAX_STEPS)?;
+    check_search(
+        settings.max_refinements,
+        settings.time_tolerance,
+        settings.tie_tolerance,
+        settings.value_tolerance,
+    )
+}
+
 /// One accepted step's dense output, as the minimum search sees it: the state part of the
 /// interpolant in the monomial basis, y(theta) = sum_k c_k theta^k, tau = t0 + theta h, and
 /// g(tau) = h(z(tau)) on the relative path z(tau) = y(tau) - v tau of the obstacle's motion
@@ -216,11 +222,29 @@ struct StepPath<'a, D, S, M, const N: usize> {
     safety: &'a S,
     tracker: &'a mut Tracker<N>,
     step: &'a DenseStep<Augmented<N>>,
+    polynomial: &'a StepPolynomial<N>,
+    time_tolerance: f64,
+    motion: M,
+}
+
+/// The state part of one step's interpolant in the monomial basis and the norms of its
+/// coefficients: computed once per accepted step, whichever obstacles search it.
+pub(crate) struct StepPolynomial<const N: usize> {
     c: [SVector<f64, N>; 5],
     /// ||c_k|| for k >= 1.
     norms: [f64; 5],
-    time_tolerance: f64,
-    motion: M,
+}
+
+impl<const N: usize> StepPolynomial<N> {
+    #[inline]
+    pub(crate) fn of(step: &DenseStep<Augmented<N>>) -> Self {
+        let c = step.monomial_of(|y| y.x);
+        Self {
+            c,
+            // ||c_0|| never enters the speed or acceleration bounds.
+            norms: [0.0, c[1].norm(), c[2].norm(), c[3].norm(), c[4].norm()],
+        }
+    }
 }
 
 impl<'a, D: DynamicalSystem<N>, S: SafetyFunction<N>, M: Motion<N>, const N: usize>
@@ -231,18 +255,16 @@ impl<'a, D: DynamicalSystem<N>, S: SafetyFunction<N>, M: Motion<N>, const N: usi
         safety: &'a S,
         tracker: &'a mut Tracker<N>,
         step: &'a DenseStep<Augmented<N>>,
+        polynomial: &'a StepPolynomial<N>,
         time_tolerance: f64,
         motion: M,
     ) -> Self {
-        let c = step.monomial_of(|y| y.x);
         Self {
             ds,
             safety,
             tracker,
             step,
-            c,
-            // ||c_0|| never enters the speed or acceleration bounds.
-            norms: [0.0, c[1].norm(), c[2].norm(), c[3].norm(), c[4].norm()],
+            polynomial,
             time_tolerance,
             motion,
         }
@@ -252,7 +274,7 @@ impl<'a, D: DynamicalSystem<N>, S: SafetyFunction<N>, M: Motion<N>, const N: usi
     #[inline]
     fn state(&self, t: f64) -> (SVector<f64, N>, SVector<f64, N>) {
         let th = (t - self.step.t0) / self.step.h;
-        let c = &self.c;
+        let c = &self.polynomial.c;
         let y = c[0] + (c[1] + (c[2] + (c[3] + c[4] * th) * th) * th) * th;
         let dy = c[1] + (c[2] * 2.0 + (c[3] * 3.0 + c[4] * (4.0 * th)) * th) * th;
         (y, dy / self.step.h)
@@ -294,7 +316,7 @@ impl<D: DynamicalSystem<N>, S: SafetyFunction<N>, M: Motion<N>, const N: usize> 
     fn bend(&self, a: &Probe<N>, b: &Probe<N>) -> (f64, f64) {
         let h = self.step.h;
         let th = ((b.t - self.step.t0) / h).clamp(0.0, 1.0);
-        let n = &self.norms;
+        let n = &self.polynomial.norms;
         let speed = self
             .motion
             .faster((n[1] + th * (2.0 * n[2] + th * (3.0 * n[3] + th * 4.0 * n[4]))) / h);
@@ -391,151 +413,316 @@ impl<D, S> RolloutValue<D, S> {
         D: DynamicalSystem<N>,
         S: SafetyFunction<N>,
     {
-        check_state(x)?;
-        let (ds, safety, settings) = (&self.ds, &self.safety, &self.settings);
-        let horizon = self.bound.time(ds.certificate(), x);
-        check_horizon(&horizon)?;
-        let t_end = horizon.time;
-        let mut tracker = Tracker::new(settings.tie_tolerance);
-        let mut search = Search::new(
+        search_one(
+            &self.ds,
+            &self.safety,
+            &self.settings,
+            &self.bound,
             self.cap,
-            settings.value_tolerance,
-            settings.tie_tolerance,
-            settings.max_refinements,
-        );
-        let start = Augmented {
-            x: *x,
-            s: SMatrix::identity(),
-        };
-        let candidate = |time: f64, y: &Augmented<N>, kind: MinimiserKind| {
-            let s = safety.evaluate(&motion.relative(&y.x, time));
-            let c = Candidate {
-                time,
-                value: s.value,
-                grad_h: s.gradient,
-                velocity: motion.relative_velocity(&ds.velocity(&y.x)),
-                sensitivity: y.s,
-                kind,
-            };
-            c.check().map(|()| c)
-        };
+            x,
+            motion,
+        )
+    }
+}
+
+/// The certified search of one obstacle along its own rollout from x (docs/math.md, "Minimum
+/// search"): what [`RolloutValue`] evaluates, and [`crate::RolloutValues`]' view of one obstacle.
+#[inline]
+pub(crate) fn search_one<const N: usize, D, S, M>(
+    ds: &D,
+    safety: &S,
+    settings: &RolloutSettings,
+    bound: &BoundHorizon,
+    cap: f64,
+    x: &SVector<f64, N>,
+    motion: M,
+) -> Result<(ValueSample<N>, SVector<f64, N>), Error>
+where
+    D: DynamicalSystem<N>,
+    S: SafetyFunction<N>,
+    M: Motion<N>,
+{
+    check_state(x)?;
+    let horizon = bound.time(ds.certificate(), x);
+    check_horizon(&horizon)?;
+    let t_end = horizon.time;
+    let velocity = ds.velocity(x);
+    let mut obstacle =
+        ObstacleSearch::start(ds, safety, settings, cap, motion, x, &velocity, t_end)?;
+    if t_end == 0.0 {
+        return obstacle.conclude(&horizon);
+    }
+    let stop_early = M::STATIC && settings.cap == HorizonCap::EtaBall;
+    let mut fault = None;
+    let observe = |step: &DenseStep<Augmented<N>>| {
+        let polynomial = StepPolynomial::of(step);
+        let radius = stop_early.then(|| lyapunov_radius(ds, step));
+        match obstacle.observe(step, &polynomial, radius) {
+            Ok(flow) => flow,
+            Err(e) => {
+                fault = Some(e);
+                ControlFlow::Break(())
+            }
+        }
+    };
+    let end = integrate_rollout(ds, x, t_end, settings, observe)?;
+    if let Some(e) = fault {
+        return Err(e);
+    }
+    obstacle.finish(&end, &horizon)
+}
+
+/// The radius r = sqrt(V_L(y) / c1) of the ball around x* that holds the Lyapunov sublevel set
+/// {V_L <= V_L(y)} at the end y of an accepted step: the rollout never leaves it (docs/math.md,
+/// "The h_eta cap", early stop).
+#[inline]
+pub(crate) fn lyapunov_radius<const N: usize, D: DynamicalSystem<N>>(
+    ds: &D,
+    step: &DenseStep<Augmented<N>>,
+) -> f64 {
+    let certificate = ds.certificate();
+    (certificate.lyapunov(&step.y1.x).max(0.0) / certificate.c1()).sqrt()
+}
+
+/// Integrates the augmented system (x, S) from (x, I) to `t_end` > 0, handing every accepted step
+/// to `observe` until it breaks; the state reached.
+#[inline]
+pub(crate) fn integrate_rollout<const N: usize, D: DynamicalSystem<N>>(
+    ds: &D,
+    x: &SVector<f64, N>,
+    t_end: f64,
+    settings: &RolloutSettings,
+    observe: impl FnMut(&DenseStep<Augmented<N>>) -> ControlFlow<()>,
+) -> Result<Augmented<N>, Error> {
+    let tolerances = Tolerances {
+        rtol: settings.relative_tolerance,
+        atol: settings.absolute_tolerance,
+        max_steps: settings.max_steps,
+    };
+    let rhs = |y: &Augmented<N>| {
+        let (f, j) = ds.velocity_and_jacobian(&y.x);
+        Augmented { x: f, s: j * y.s }
+    };
+    let start = Augmented {
+        x: *x,
+        s: SMatrix::identity(),
+    };
+    integrate(rhs, start, t_end, &tolerances, observe).map_err(|f| match f {
+        Failure::StepLimit { time } => Error::IntegrationFailed {
+            time,
+            reason: "step limit reached",
+        },
+        Failure::StepTooSmall { time } => Error::IntegrationFailed {
+            time,
+            reason: "step size underflow",
+        },
+        Failure::NotFinite { time } => Error::IntegrationFailed {
+            time,
+            reason: "state became non-finite",
+        },
+    })
+}
+
+/// One obstacle's certified minimum search along a rollout (docs/math.md, "Minimum search"), fed
+/// the accepted steps of the integration in order. [`RolloutValue`] runs one; [`crate::RolloutValues`]
+/// runs one per obstacle on the steps of a single shared integration. The steps of the integrator
+/// do not depend on who observes them, so each obstacle's search sees exactly the steps, and does
+/// exactly the arithmetic, of its own [`RolloutValue`]: the same V, bit for bit.
+pub(crate) struct ObstacleSearch<'a, D, S, M, const N: usize> {
+    ds: &'a D,
+    safety: &'a S,
+    settings: &'a RolloutSettings,
+    /// The cap h_eta of this obstacle (+infinity without).
+    cap: f64,
+    motion: M,
+    tracker: Tracker<N>,
+    search: Search,
+    /// The last probe (the end of the last step searched).
+    previous: Probe<N>,
+    /// The state where the early stop ended this search (with the h_eta cap), if it did.
+    stopped: Option<Augmented<N>>,
+}
+
+impl<'a, D: DynamicalSystem<N>, S: SafetyFunction<N>, M: Motion<N>, const N: usize>
+    ObstacleSearch<'a, D, S, M, N>
+{
+    /// The search at tau = 0: h and its rate at x (f = `velocity`, f(x)); tau = 0 is a candidate
+    /// when h does not decrease there or the window is empty.
+    #[inline]
+    pub(crate) fn start(
+        ds: &'a D,
+        safety: &'a S,
+        settings: &'a RolloutSettings,
+        cap: f64,
+        motion: M,
+        x: &SVector<f64, N>,
+        velocity: &SVector<f64, N>,
+        t_end: f64,
+    ) -> Result<Self, Error> {
         let s0 = safety.evaluate(&motion.relative(x, 0.0));
-        let f0 = motion.relative_velocity(&ds.velocity(x));
+        let f0 = motion.relative_velocity(velocity);
         let d0 = s0.gradient.dot(&f0);
         if !(s0.value.is_finite() && d0.is_finite()) {
             return Err(non_finite(&s0.value, &s0.gradient, &f0));
         }
-        let mut previous = Probe {
-            t: 0.0,
-            g: s0.value,
-            d: d0,
-            y: *x,
-            minimiser: false,
+        let mut this = Self {
+            ds,
+            safety,
+            settings,
+            cap,
+            motion,
+            tracker: Tracker::new(settings.tie_tolerance),
+            search: Search::new(
+                cap,
+                settings.value_tolerance,
+                settings.tie_tolerance,
+                settings.max_refinements,
+            ),
+            previous: Probe {
+                t: 0.0,
+                g: s0.value,
+                d: d0,
+                y: *x,
+                minimiser: false,
+            },
+            stopped: None,
         };
-        search.attained(s0.value);
+        this.search.attained(s0.value);
         if d0 >= 0.0 || t_end == 0.0 {
-            tracker.offer(candidate(0.0, &start, MinimiserKind::Start)?);
+            let start = Augmented {
+                x: *x,
+                s: SMatrix::identity(),
+            };
+            let c = this.candidate(0.0, &start, velocity, MinimiserKind::Start)?;
+            this.tracker.offer(c);
         }
-        if t_end == 0.0 {
-            return tracker.finish(&horizon, self.cap, &search);
+        Ok(this)
+    }
+
+    /// The candidate minimiser at time `time`, state `y` (f(y) = `velocity`).
+    #[inline]
+    fn candidate(
+        &self,
+        time: f64,
+        y: &Augmented<N>,
+        velocity: &SVector<f64, N>,
+        kind: MinimiserKind,
+    ) -> Result<Candidate<N>, Error> {
+        let s = self.safety.evaluate(&self.motion.relative(&y.x, time));
+        let c = Candidate {
+            time,
+            value: s.value,
+            grad_h: s.gradient,
+            velocity: self.motion.relative_velocity(velocity),
+            sensitivity: y.s,
+            kind,
+        };
+        c.check().map(|()| c)
+    }
+
+    /// Whether the early stop has ended this search.
+    #[inline]
+    pub(crate) fn stopped(&self) -> bool {
+        self.stopped.is_some()
+    }
+
+    /// Searches one accepted step (the next in order): `samples_per_step` probes, each interval
+    /// between them certified (docs/math.md, "Minimum search"). With `radius` (the cap's early
+    /// stop: r of [`lyapunov_radius`] at the step's end), the search ends here
+    /// (`ControlFlow::Break`) once the sublevel set the rollout has entered provably keeps h
+    /// above the minimum found.
+    #[inline]
+    pub(crate) fn observe(
+        &mut self,
+        step: &DenseStep<Augmented<N>>,
+        polynomial: &StepPolynomial<N>,
+        radius: Option<f64>,
+    ) -> Result<ControlFlow<()>, Error> {
+        let m = self.settings.samples_per_step;
+        let mut path = StepPath::new(
+            self.ds,
+            self.safety,
+            &mut self.tracker,
+            step,
+            polynomial,
+            self.settings.time_tolerance,
+            self.motion,
+        );
+        for j in 1..=m {
+            let t = if j == m {
+                step.t0 + step.h
+            } else {
+                step.t0 + step.h * (j as f64 / m as f64)
+            };
+            let probe = path.probe(t)?;
+            self.search.attained(probe.g);
+            certify(&mut path, &mut self.search, self.previous, probe)?;
+            self.previous = probe;
         }
-        let m = settings.samples_per_step;
-        // With the h_eta cap the integration can stop early, exactly: from a state y the rollout
+        // With the h_eta cap the search can stop early, exactly: from a state y the rollout
         // stays in {V_L <= V_L(y)} (V_L decreases), inside the ball of radius
         // r = sqrt(V_L(y) / c1) around x*, where h >= lower_bound_on_ball(x*, r). Once that bound
         // reaches h_eta or exceeds the best minimum so far (by the tie tolerance), nothing later
         // can lower V or tie with it. At r = eta this is the eta-ball itself. The certified
         // horizon T(x) is only a bound on that time and can be far longer (alpha_L is
-        // conservative for learned DS).
-        let certificate = ds.certificate();
-        // The cap and its early stop hold for a static obstacle only (docs/math.md, "Moving
-        // obstacles"); a moving one is refused the cap.
-        let stop_early = M::STATIC && settings.cap == HorizonCap::EtaBall;
-        let cap = self.cap;
-        let mut entered = false;
-        let mut fault = None;
-        let tolerances = Tolerances {
-            rtol: settings.relative_tolerance,
-            atol: settings.absolute_tolerance,
-            max_steps: settings.max_steps,
-        };
-        let rhs = |y: &Augmented<N>| {
-            let (f, j) = ds.velocity_and_jacobian(&y.x);
-            Augmented { x: f, s: j * y.s }
-        };
-        let observe = |step: &DenseStep<Augmented<N>>| {
-            let mut path = StepPath::new(
-                ds,
-                safety,
-                &mut tracker,
-                step,
-                settings.time_tolerance,
-                motion,
-            );
-            for j in 1..=m {
-                let t = if j == m {
-                    step.t0 + step.h
-                } else {
-                    step.t0 + step.h * (j as f64 / m as f64)
-                };
-                let probe = match path.probe(t) {
-                    Ok(p) => p,
-                    Err(e) => {
-                        fault = Some(e);
-                        return ControlFlow::Break(());
-                    }
-                };
-                search.attained(probe.g);
-                if let Err(e) = certify(&mut path, &mut search, previous, probe) {
-                    fault = Some(e);
-                    return ControlFlow::Break(());
-                }
-                previous = probe;
+        // conservative for learned DS). The cap and its early stop hold for a static obstacle
+        // only (docs/math.md, "Moving obstacles"): the caller passes no radius for a moving one.
+        if let Some(r) = radius {
+            let floor = if r <= self.settings.horizon.eta {
+                self.cap
+            } else {
+                self.safety.lower_bound_on_ball(self.ds.attractor(), r)
+            };
+            // Past the tie tolerance, so that a later tie would still be seen.
+            if floor >= self.cap || floor > self.tracker.best_value() + self.settings.tie_tolerance
+            {
+                self.stopped = Some(step.y1);
+                return Ok(ControlFlow::Break(()));
             }
-            if stop_early {
-                let r = (certificate.lyapunov(&step.y1.x).max(0.0) / certificate.c1()).sqrt();
-                let floor = if r <= settings.horizon.eta {
-                    cap
-                } else {
-                    safety.lower_bound_on_ball(ds.attractor(), r)
-                };
-                // Past the tie tolerance, so that a later tie would still be seen.
-                if floor >= cap || floor > tracker.best_value() + settings.tie_tolerance {
-                    entered = true;
-                    return ControlFlow::Break(());
-                }
-            }
-            ControlFlow::Continue(())
-        };
-        let end = integrate(rhs, start, t_end, &tolerances, observe).map_err(|f| match f {
-            Failure::StepLimit { time } => Error::IntegrationFailed {
-                time,
-                reason: "step limit reached",
-            },
-            Failure::StepTooSmall { time } => Error::IntegrationFailed {
-                time,
-                reason: "step size underflow",
-            },
-            Failure::NotFinite { time } => Error::IntegrationFailed {
-                time,
-                reason: "state became non-finite",
-            },
-        })?;
-        if let Some(e) = fault {
-            return Err(e);
         }
-        if previous.d < 0.0 {
-            if entered {
+        Ok(ControlFlow::Continue(()))
+    }
+
+    /// V, grad V and the minimiser once the integration has ended at `end` (the state at the
+    /// window's end, unless this search stopped early), with the gradient of h used at the
+    /// minimiser.
+    #[inline]
+    pub(crate) fn finish(
+        mut self,
+        end: &Augmented<N>,
+        horizon: &HorizonTime<N>,
+    ) -> Result<(ValueSample<N>, SVector<f64, N>), Error> {
+        if self.previous.d < 0.0 {
+            let c = match &self.stopped {
                 // Stopped early while h still decreases: everything from here on is at least the
                 // stopping bound, which is at least the cap or above the best minimum, so this
                 // point is never the minimiser of an uncapped V (it only makes the cap explicit
                 // when no minimum was found before).
-                tracker.offer(candidate(previous.t, &end, MinimiserKind::Capped)?);
-            } else {
-                tracker.offer(candidate(t_end, &end, MinimiserKind::HorizonEnd)?);
-            }
+                Some(stop) => self.candidate(
+                    self.previous.t,
+                    stop,
+                    &self.ds.velocity(&stop.x),
+                    MinimiserKind::Capped,
+                )?,
+                None => self.candidate(
+                    horizon.time,
+                    end,
+                    &self.ds.velocity(&end.x),
+                    MinimiserKind::HorizonEnd,
+                )?,
+            };
+            self.tracker.offer(c);
         }
-        tracker.finish(&horizon, self.cap, &search)
+        self.conclude(horizon)
+    }
+
+    /// V, grad V and the minimiser from the candidates so far (an empty window: T(x) = 0).
+    #[inline]
+    pub(crate) fn conclude(
+        self,
+        horizon: &HorizonTime<N>,
+    ) -> Result<(ValueSample<N>, SVector<f64, N>), Error> {
+        self.tracker.finish(horizon, self.cap, &self.search)
     }
 }
 
@@ -598,7 +785,9 @@ mod tests {
             let mut pick = [uniform(0.0, 1.0), uniform(0.0, 1.0)];
             pick.sort_by(f64::total_cmp);
             integrate(rhs, start, 5.0, &tolerances, |step| {
-                let mut path = StepPath::new(ds, safety, &mut tracker, step, 1e-12, motion);
+                let polynomial = StepPolynomial::of(step);
+                let mut path =
+                    StepPath::new(ds, safety, &mut tracker, step, &polynomial, 1e-12, motion);
                 let ta = step.t0 + pick[0] * step.h;
                 let tb = step.t0 + (pick[1].max(pick[0] + 1e-3)).min(1.0) * step.h;
                 let (a, b) = (path.probe(ta).unwrap(), path.probe(tb).unwrap());
