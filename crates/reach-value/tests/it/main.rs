@@ -12,5 +12,6 @@ mod moving;
 mod neural;
 mod predicted;
 mod settings;
+mod shared;
 mod soundness;
 mod value;
