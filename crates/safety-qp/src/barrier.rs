@@ -75,8 +75,9 @@ pub struct BarrierSettings {
     pub lyapunov: Option<LyapunovSlack>,
     /// How the filter leaves {V < 0}.
     pub recovery: Recovery,
-    /// Fallback when the rows are infeasible (priority: every h row, then the V rows, then the
-    /// Lyapunov row).
+    /// Fallback when the rows are infeasible (priority: the h row of every obstacle, in
+    /// recovery or not, then the V rows of obstacles in recovery by their minimiser time, then
+    /// the other V rows, then the Lyapunov row).
     pub infeasible: InfeasiblePolicy,
 }
 
@@ -325,7 +326,6 @@ where
         let safety = terms.iter().fold(f64::INFINITY, |m, t| m.min(t.safety));
 
         let mut memory = self.memory_lock();
-        let mut rows = Rows::new();
         for (i, t) in terms.iter().enumerate() {
             if t.value < 0.0 {
                 memory.recovering |= 1 << i;
@@ -334,19 +334,31 @@ where
             }
         }
         let recovering = memory.recovering;
-        for (_, t) in terms
-            .iter()
-            .enumerate()
-            .filter(|(i, _)| recovering & (1 << i) != 0)
-        {
-            rows.push(timed_row(
-                t.safety - s.safety_margin,
+        // The fallback's priority list: the h row of every obstacle (those in recovery on
+        // h - margin), then the QP's V rows, then the Lyapunov rows. The QP's own rows are the
+        // same list without the h rows of obstacles not in recovery.
+        let mut fallback = Rows::new();
+        let mut in_qp = [false; MAX_FILTER_ROWS];
+        for (i, t) in terms.iter().enumerate() {
+            let recovers = recovering & (1 << i) != 0;
+            let target = if recovers {
+                t.safety - s.safety_margin
+            } else {
+                t.safety
+            };
+            in_qp[fallback.len] = recovers;
+            fallback.push(timed_row(
+                target,
                 t.safety_gradient,
                 t.safety_rate,
                 s.safety_gain,
                 &f,
             ));
         }
+        // The V rows, the most urgent first (obstacles in recovery by their minimiser time, then
+        // the others): the fallback drops the least urgent first.
+        let mut order = [(false, 0.0, 0usize); MAX_OBSTACLES];
+        let mut count = 0;
         for (i, t) in terms.iter().enumerate() {
             let target = if recovering & (1 << i) != 0 {
                 t.value - s.safety_margin
@@ -358,7 +370,20 @@ where
                     continue;
                 }
             }
-            rows.push(timed_row(
+            order[count] = (recovering & (1 << i) == 0, t.time, i);
+            count += 1;
+        }
+        order[..count]
+            .sort_unstable_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)).then(a.2.cmp(&b.2)));
+        for &(_, _, i) in &order[..count] {
+            let t = &terms[i];
+            let target = if recovering & (1 << i) != 0 {
+                t.value - s.safety_margin
+            } else {
+                t.value
+            };
+            in_qp[fallback.len] = true;
+            fallback.push(timed_row(
                 target,
                 t.value_gradient,
                 t.value_rate,
@@ -373,19 +398,37 @@ where
                     what: "V_L(x) or grad V_L(x)",
                 });
             }
-            rows.push(Constraint {
+            in_qp[fallback.len] = true;
+            fallback.push(Constraint {
                 normal: -gradient,
                 slack: 1.0,
                 bound: gradient.dot(&f) + l.gain * lyapunov,
             });
-            rows.push(Constraint {
+            in_qp[fallback.len] = true;
+            fallback.push(Constraint {
                 normal: SVector::zeros(),
                 slack: 1.0,
                 bound: 0.0,
             });
         }
+        let mut rows = Rows::new();
+        for (row, _) in fallback
+            .as_slice()
+            .iter()
+            .zip(in_qp)
+            .filter(|(_, used)| *used)
+        {
+            rows.push(*row);
+        }
         let weight = s.lyapunov.map(|l| l.weight);
-        let solved = solve_rows(&mut memory, rows.as_slice(), weight, s.infeasible, &f)?;
+        let solved = solve_rows(
+            &mut memory,
+            rows.as_slice(),
+            fallback.as_slice(),
+            weight,
+            s.infeasible,
+            &f,
+        )?;
         outcome(f, solved, Some(value), safety)
     }
 }
@@ -409,11 +452,16 @@ fn timed_row<const N: usize>(
     row
 }
 
-/// Solves the QP over `rows` (priority order) exactly while few rows are active, by Clarabel
-/// beyond, and applies the infeasibility policy. Returns (u, delta, status).
+/// Solves the QP over `rows` exactly while few rows are active, by Clarabel beyond, and when it
+/// is infeasible applies the policy: [`InfeasiblePolicy::Priority`] drops rows of `fallback` (the
+/// h row of every obstacle first, then the V rows, then the Lyapunov rows) from the end until the
+/// rest is feasible, so an obstacle whose V row is dropped keeps its h row. The V rows are listed
+/// most urgent first (obstacles in recovery by their minimiser time tau*, then the others), so
+/// the least urgent goes first. Returns (u, delta, status).
 fn solve_rows<const N: usize>(
     memory: &mut Memory<N>,
     rows: &[Constraint<N>],
+    fallback: &[Constraint<N>],
     slack_weight: Option<f64>,
     policy: InfeasiblePolicy,
     nominal: &SVector<f64, N>,
@@ -429,8 +477,8 @@ fn solve_rows<const N: usize>(
         }
         None => match policy {
             InfeasiblePolicy::Priority => {
-                for kept in (0..rows.len()).rev() {
-                    if let Some(s) = solve_all(memory, &rows[..kept], slack_weight)? {
+                for kept in (0..fallback.len()).rev() {
+                    if let Some(s) = solve_all(memory, &fallback[..kept], slack_weight)? {
                         let fallback = Fallback::Priority { kept };
                         return Ok((s.correction, s.slack, FilterStatus::Infeasible { fallback }));
                     }

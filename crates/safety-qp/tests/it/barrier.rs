@@ -211,7 +211,35 @@ fn compare_with_clarabel<D: ds_models::Flow<2>>(
         let tick = filter.filter(x).unwrap();
         let Some(qp) = reference else {
             assert!(matches!(tick.status, FilterStatus::Infeasible { .. }));
-            counts.infeasible += 1;
+            // The fallback keeps the h row of every obstacle (those in recovery on h - margin)
+            // whenever the h rows alone can hold.
+            let h_rows: Vec<_> = values
+                .iter()
+                .zip(obstacles)
+                .map(|(v, b)| {
+                    let h = b.evaluate(x);
+                    let m = if v.evaluate(x).unwrap().value < 0.0 {
+                        settings.safety_margin
+                    } else {
+                        0.0
+                    };
+                    Constraint {
+                        normal: h.gradient,
+                        slack: 0.0,
+                        bound: -(h.gradient.dot(&f) + settings.safety_gain * (h.value - m)),
+                    }
+                })
+                .collect();
+            let mut only_h = ClarabelQp::<2>::new(h_rows.len(), None).unwrap();
+            if let Ok(Some(_)) = only_h.solve(&h_rows) {
+                for r in &h_rows {
+                    assert!(
+                        r.violation(&tick.correction, 0.0) <= 1e-8 * (1.0 + r.bound.abs()),
+                        "x = {x:?}: the fallback dropped an h row"
+                    );
+                }
+                counts.infeasible += 1;
+            }
             continue;
         };
         assert!(
@@ -256,6 +284,25 @@ fn each_tick_is_the_qp_over_its_rows_on_the_exact_and_the_clarabel_path() {
             let states: Vec<_> = (0..20).map(|_| state(&mut rng)).collect();
             compare_with_clarabel(&ds, &obstacles, settings, &states, &mut counts);
         }
+        // Six balls on both sides of a straight rollout: gaps the rows cannot all pass (the
+        // fallback's path).
+        let obstacles: Vec<_> = [
+            (2.0, 0.25),
+            (2.0, -0.25),
+            (1.5, 0.3),
+            (1.5, -0.3),
+            (1.0, 0.2),
+            (1.0, -0.2),
+        ]
+        .iter()
+        .map(|&(cx, cy)| Ball::new(Vector2::new(cx, cy), 0.2).unwrap())
+        .collect();
+        let states: Vec<_> = (0..200)
+            .map(|_| Vector2::new(rng.random_range(2.35..3.0), rng.random_range(-0.4..0.4)))
+            .collect();
+        let line =
+            ds_models::LinearDs::new(-nalgebra::Matrix2::identity(), Vector2::zeros()).unwrap();
+        compare_with_clarabel(&line, &obstacles, settings, &states, &mut counts);
         // Five balls on one side of a straight rollout: many rows violated at once, and
         // compatible (Clarabel's path).
         let ds =
@@ -276,7 +323,10 @@ fn each_tick_is_the_qp_over_its_rows_on_the_exact_and_the_clarabel_path() {
         compare_with_clarabel(&ds, &obstacles, settings, &states, &mut counts);
     }
     assert!(
-        counts.corrected > 300 && counts.many_violated > 50 && counts.unresolved < 10,
+        counts.corrected > 300
+            && counts.many_violated > 50
+            && counts.infeasible > 50
+            && counts.unresolved < 10,
         "{} corrected, {} with > 4 violated rows, {} unresolved, {} infeasible",
         counts.corrected,
         counts.many_violated,
