@@ -199,49 +199,91 @@ fn refine<const N: usize, P: Path<N>>(
     b: &Probe<N>,
     depth: usize,
 ) -> Result<(), Error> {
-    let (bend, radius) = path.bend(a, b);
-    let taylor = taylor_lower_bound(a.t, a.g, a.d, b.t, b.g, b.d, bend);
-    if a.d < 0.0 && b.d >= 0.0 && !a.minimiser && !b.minimiser && depth < MAX_DEPTH {
-        // A bracket whose whole interval lies above the best value by more than the tie
-        // tolerance holds neither the minimiser nor a tie with it: not worth locating.
-        if taylor > search.best.min(search.cap) + search.tie {
+    let (mut a, mut b) = (*a, *b);
+    // A march (a split next to the lower end, whose piece the envelope from that end certifies)
+    // continues on the rest of the interval at the same depth: only bisections go deeper. A
+    // march can need many short pieces where the bend bound is large (a path whose ball nearly
+    // reaches a star's centre), and each one costs a probe of the budget.
+    loop {
+        let (bend, radius) = path.bend(&a, &b);
+        let taylor = taylor_lower_bound(a.t, a.g, a.d, b.t, b.g, b.d, bend);
+        if a.d < 0.0 && b.d >= 0.0 && !a.minimiser && !b.minimiser && depth < MAX_DEPTH {
+            // A bracket whose whole interval lies above the best value by more than the tie
+            // tolerance holds neither the minimiser nor a tie with it: not worth locating.
+            if taylor > search.best.min(search.cap) + search.tie {
+                return Ok(());
+            }
+            let m = path.locate(&a, &b)?;
+            search.attained(m.g);
+            if m.t > a.t && m.t < b.t {
+                refine(path, search, &a, &m, depth + 1)?;
+                return refine(path, search, &m, &b, depth + 1);
+            }
+        }
+        let threshold = search.threshold();
+        if taylor >= threshold {
             return Ok(());
         }
-        let m = path.locate(a, b)?;
+        // NaN bounds compare false and are never certified.
+        let ball = path.ball_bound(&a, radius);
+        let lower = if ball.is_nan() || taylor.is_nan() {
+            f64::NAN
+        } else {
+            ball.max(taylor)
+        };
+        if lower >= threshold {
+            return Ok(());
+        }
+        let (mut mid, mut side) = split(&a, &b, bend, threshold);
+        if side != Side::Middle {
+            // Where the bend bound comes from the size of the interval's ball (a concavity that
+            // grows as the ball nears a star's centre), halving the interval tightens it far more
+            // than marching with it: bisect.
+            let half = Probe {
+                t: 0.5 * (a.t + b.t),
+                ..a
+            };
+            if path.bend(&a, &half).0 < 0.25 * bend {
+                (mid, side) = (half.t, Side::Middle);
+            }
+        }
+        if depth >= MAX_DEPTH || search.budget == 0 || !(mid > a.t && mid < b.t) {
+            search.floor = search.floor.min(if lower.is_nan() {
+                f64::NEG_INFINITY
+            } else {
+                lower
+            });
+            return Ok(());
+        }
+        search.budget -= 1;
+        let m = path.probe(mid)?;
         search.attained(m.g);
-        if m.t > a.t && m.t < b.t {
-            refine(path, search, a, &m, depth + 1)?;
-            return refine(path, search, &m, b, depth + 1);
+        match side {
+            Side::Low => {
+                refine(path, search, &a, &m, depth + 1)?;
+                a = m;
+            }
+            Side::High => {
+                refine(path, search, &m, &b, depth + 1)?;
+                b = m;
+            }
+            Side::Middle => {
+                refine(path, search, &a, &m, depth + 1)?;
+                return refine(path, search, &m, &b, depth + 1);
+            }
         }
     }
-    let threshold = search.threshold();
-    if taylor >= threshold {
-        return Ok(());
-    }
-    // NaN bounds compare false and are never certified.
-    let ball = path.ball_bound(a, radius);
-    let lower = if ball.is_nan() || taylor.is_nan() {
-        f64::NAN
-    } else {
-        ball.max(taylor)
-    };
-    if lower >= threshold {
-        return Ok(());
-    }
-    let mid = split(a, b, bend, threshold);
-    if depth >= MAX_DEPTH || search.budget == 0 || !(mid > a.t && mid < b.t) {
-        search.floor = search.floor.min(if lower.is_nan() {
-            f64::NEG_INFINITY
-        } else {
-            lower
-        });
-        return Ok(());
-    }
-    search.budget -= 1;
-    let m = path.probe(mid)?;
-    search.attained(m.g);
-    refine(path, search, a, &m, depth + 1)?;
-    refine(path, search, &m, b, depth + 1)
+}
+
+/// Which piece of a split is the one its envelope certifies.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Side {
+    /// [a, split]: marched from a.
+    Low,
+    /// [split, b]: marched from b.
+    High,
+    /// A bisection.
+    Middle,
 }
 
 /// How far past the one-sided reach [`split`] places its probe.
@@ -253,11 +295,11 @@ const OVERSHOOT: f64 = 1.9;
 /// would need as many probes as the bit depth of the tolerance. Where that piece is negligible (a
 /// flat stretch at the threshold), at the midpoint.
 #[inline]
-fn split<const N: usize>(a: &Probe<N>, b: &Probe<N>, bend: f64, threshold: f64) -> f64 {
+fn split<const N: usize>(a: &Probe<N>, b: &Probe<N>, bend: f64, threshold: f64) -> (f64, Side) {
     let w = b.t - a.t;
     let mid = 0.5 * (a.t + b.t);
     if !(bend > 0.0 && bend.is_finite()) {
-        return mid;
+        return (mid, Side::Middle);
     }
     // The largest s with g + d s - m s^2 / 2 >= threshold.
     let reach = |g: f64, d: f64| {
@@ -266,18 +308,18 @@ fn split<const N: usize>(a: &Probe<N>, b: &Probe<N>, bend: f64, threshold: f64) 
     };
     // Past the one-sided reach by OVERSHOOT: the Taylor bound from both ends then still
     // certifies the piece near a quadratic minimum (pieces grow by about 5 instead of 3).
-    let (t, s) = if a.g <= b.g {
-        (a.t, OVERSHOOT * reach(a.g, a.d))
+    let (t, s, side) = if a.g <= b.g {
+        (a.t, OVERSHOOT * reach(a.g, a.d), Side::Low)
     } else {
-        (b.t, -OVERSHOOT * reach(b.g, -b.d))
+        (b.t, -OVERSHOOT * reach(b.g, -b.d), Side::High)
     };
     // t + s can round onto an end when s is within an ulp of w: the split must be strictly
     // inside, or the interval would be given up uncertified.
     let at = t + s;
     if s.abs() > 1e-6 * w && at > a.t && at < b.t {
-        at
+        (at, side)
     } else {
-        mid
+        (mid, Side::Middle)
     }
 }
 
@@ -329,7 +371,7 @@ mod tests {
         };
         let a = probe(3.8001858727481657, -0.1668735666187897, 0.148390875611207);
         let b = probe(3.9885604115374718, -0.10801578151505897, 0.6067848634527417);
-        let at = split(&a, &b, 10.27763640352744, -0.20267411353787876);
+        let (at, _) = split(&a, &b, 10.27763640352744, -0.20267411353787876);
         assert!(at > a.t && at < b.t, "{at}");
         // Random intervals: always strictly inside.
         let mut seed = 99u64;
@@ -344,7 +386,7 @@ mod tests {
             let a = probe(t, uniform() - 0.5, 2.0 * uniform() - 1.0);
             let b = probe(t + uniform() + 1e-9, uniform() - 0.5, 2.0 * uniform() - 1.0);
             let threshold = a.g.min(b.g) - uniform();
-            let at = split(&a, &b, 10.0 * uniform(), threshold);
+            let (at, _) = split(&a, &b, 10.0 * uniform(), threshold);
             assert!(at > a.t && at < b.t, "{a:?} {b:?}: {at}");
         }
     }

@@ -196,3 +196,80 @@ fn values_agree_with_a_fine_reference_and_are_never_false_safe_in_3d() {
     }
     tally.check("3-D");
 }
+
+/// Near a star's centre the concavity bound of h grows as the interval's ball grows, so an
+/// interval the search cannot certify is bisected (which tightens that bound) rather than
+/// marched with it; before, such intervals ran out of depth and V came back as a lower bound
+/// (`Bound`, h = -max radius) on 5.8% of closed-form star evaluations. Now the search resolves
+/// them: the closed form and the rollout agree, and `Bound` is rare.
+#[test]
+fn star_obstacles_are_resolved_not_given_up() {
+    use geometry::{Flower, StarShape};
+    use reach_value::{MinimiserKind, RolloutSettings, RolloutValue};
+    // The case found by the liveness benchmark: V = 0.254 at tau = 0.316 s, reported as the
+    // bound -0.322 before.
+    let ds = SpiralDs::new(SpiralSettings {
+        decay_rate: 0.6071533783783942,
+        angular_rate: 1.5194726324494958,
+        attractor: Vector2::zeros(),
+    })
+    .unwrap();
+    let star = StarShape::flower(
+        Vector2::new(0.20400402796982847, 0.7853485163672745),
+        Flower {
+            mean_radius: 0.30714700112844573,
+            amplitude: 0.0367174246520933,
+            lobes: 6,
+            orientation: 0.09306943308178163,
+        },
+    )
+    .unwrap();
+    let x = Vector2::new(-0.1807, 1.6728);
+    let closed = ClosedFormValue::new(&ds, star, ClosedFormSettings::default()).unwrap();
+    let rollout = RolloutValue::new(&ds, star, RolloutSettings::default()).unwrap();
+    let (c, r) = (closed.evaluate(&x).unwrap(), rollout.evaluate(&x).unwrap());
+    assert_eq!(c.minimiser.kind, MinimiserKind::Interior);
+    assert!(
+        (c.value - r.value).abs() < 1e-6 && c.value > 0.25,
+        "{c:?} vs {r:?}"
+    );
+
+    let mut rng = SmallRng::seed_from_u64(5);
+    let (mut evaluated, mut bounds) = (0, 0);
+    for _ in 0..60 {
+        let ds = SpiralDs::new(SpiralSettings {
+            decay_rate: rng.random_range(0.2..1.0),
+            angular_rate: rng.random_range(-3.0..3.0),
+            attractor: Vector2::zeros(),
+        })
+        .unwrap();
+        let radius = rng.random_range(0.2..0.5);
+        let d = radius * 1.2 + rng.random_range(0.2..2.0);
+        let a: f64 = rng.random_range(0.0..std::f64::consts::TAU);
+        let star = StarShape::flower(
+            Vector2::new(d * a.cos(), d * a.sin()),
+            Flower {
+                mean_radius: radius,
+                amplitude: radius * rng.random_range(0.05..0.2),
+                lobes: rng.random_range(3..7),
+                orientation: rng.random_range(0.0..6.0),
+            },
+        )
+        .unwrap();
+        let Ok(v) = ClosedFormValue::new(&ds, star, ClosedFormSettings::default()) else {
+            continue;
+        };
+        for _ in 0..25 {
+            let x = Vector2::new(rng.random_range(-3.0..3.0), rng.random_range(-3.0..3.0));
+            if let Ok(s) = v.evaluate(&x) {
+                evaluated += 1;
+                bounds += usize::from(s.minimiser.kind == MinimiserKind::Bound);
+            }
+        }
+    }
+    assert!(evaluated > 1000, "{evaluated}");
+    assert!(
+        bounds * 100 < evaluated,
+        "{bounds} of {evaluated} evaluations are bounds"
+    );
+}
