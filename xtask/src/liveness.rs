@@ -26,9 +26,10 @@ pub const USAGE: &str =
       and every filter from every start, outcomes split by the sign of V(x0); writes
       <dir>/liveness.md and <dir>/liveness.json (default docs/). Families (comma-separated,
       default all): spiral, linear, lpvds, node, moving, sampled. Runs per family by default:
-      spiral 2000, linear 200, lpvds 200, node 10, moving 500, sampled 1000 (about 7 minutes
-      on 2 cores); --runs-per-family (1 to 10000000) sets every family's. The issue's targets
-      are stated for --runs-per-family 100000 (hours on the analytic families, days on node).
+      spiral 500, linear 200, lpvds 200, node 6, moving 300, sampled 600 (under 10 minutes on
+      2 shared cores); --runs-per-family (1 to 10000000) sets every family's. The issue's
+      targets are stated for --runs-per-family 100000 (about a day on the analytic families,
+      over a month on node). On node only the default filter and the geometric baselines run.
       --seed (default 12) picks the scenes; --threads (1 to 256, default: the cores) does not
       change the result.";
 
@@ -43,18 +44,26 @@ const MAX_THREADS: usize = 256;
 /// LPV-DS rollout 50 us, the Neural ODE rollout 1 to 35 ms.
 fn default_runs(family: Family) -> usize {
     match family {
-        Family::Spiral => 2000,
+        Family::Spiral => 500,
         Family::Linear => 200,
         Family::Lpvds => 200,
-        Family::Node => 10,
-        Family::Moving => 500,
-        Family::Sampled => 1000,
+        Family::Node => 6,
+        Family::Moving => 300,
+        Family::Sampled => 600,
     }
 }
 
-/// The filters run, in report order.
-fn methods() -> Vec<Method> {
-    Method::ALL.to_vec()
+/// The filters run on `family`, in report order: all of them, but on the Neural ODE only the
+/// default and the geometric baselines (every tick of a value filter integrates a Neural ODE
+/// rollout, 5 to 35 ms, and the non-default value filters are measured on the other families).
+fn methods(family: Family) -> Vec<Method> {
+    match family {
+        Family::Node => Method::ALL
+            .into_iter()
+            .filter(|m| *m == DEFAULT_METHOD || !m.uses_value())
+            .collect(),
+        _ => Method::ALL.to_vec(),
+    }
 }
 
 /// What the command was asked.
@@ -140,7 +149,7 @@ pub fn liveness_command(args: &[String]) -> Result<()> {
     for family in &request.families {
         let runs = request.runs.unwrap_or_else(|| default_runs(*family));
         let bench = Benchmark::new(*family, runs, request.seed, models)?;
-        let report = run_family(&bench, &methods(), request.threads, true)?;
+        let report = run_family(&bench, &methods(*family), request.threads, true)?;
         reports.push((*bench.settings(), runs, report));
     }
     let seconds = started.elapsed().as_secs_f64();
@@ -611,6 +620,9 @@ fn report_markdown(
             r.starts - r.safe_starts,
             r.nominal_safe_starts
         ));
+        if r.tallies.len() < Method::ALL.len() {
+            md.push_str("Only the default filter and the geometric baselines run on this family: every tick of a value filter integrates a rollout of the model.\n\n");
+        }
         md.push_str("| filter | reached | stalled | timed out | failed (escaped) | collided (obstacles apart) | V(x0) >= 0 reached | V(x0) < 0 reached | intervention rate | mean effort | time / nominal | lowest h |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n");
         for t in &r.tallies {
             let name = if t.method == DEFAULT_METHOD {

@@ -217,7 +217,9 @@ impl FamilySettings {
         let analytic = Domain::new(Vector2::repeat(-3.0), Vector2::repeat(3.0))?;
         let (domain, eta, step, duration, placement) = match family {
             Family::Lpvds => (*learned, 1e-3, 0.01, 30.0, Placement::InStartBox),
-            Family::Node => (*learned, 1e-3, 0.02, 30.0, Placement::InStartBox),
+            // 20 s: each tick integrates a Neural ODE rollout (5-35 ms), and a stalled run lasts
+            // the whole duration.
+            Family::Node => (*learned, 1e-3, 0.02, 20.0, Placement::InStartBox),
             _ => (analytic, 0.01, 0.01, 40.0, Placement::AroundAttractor),
         };
         let length = domain.length();
