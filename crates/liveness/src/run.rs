@@ -98,7 +98,7 @@ impl Method {
 enum SceneFilter<'d, D, V> {
     Nominal(Nominal<&'d D, Union<Obstacle>>),
     // Boxed: the filter holds its rows' memory (2 kB) and is built once per run.
-    Barrier(Box<BarrierFilter<V, 2>>),
+    Barrier(Box<BarrierFilter<Vec<V>, 2>>),
     Stacked(StackedFilter<&'d D, V, Union<Obstacle>>),
     CbfOnV(CbfOnV<&'d D, V, Union<Obstacle>>),
     CbfOnH(CbfOnH<&'d D, Union<Obstacle>>),

@@ -219,6 +219,103 @@ impl<const N: usize, T: ValueInputs<N> + ?Sized> ValueInputs<N> for &T {
     }
 }
 
+/// The value functions of k obstacles on one DS, evaluated together: what a filter over several
+/// obstacles needs (docs/math.md, "One filter over k obstacles"). Implemented by a `Vec` of
+/// single-obstacle value functions (each evaluated on its own) and by [`RolloutValues`] (one
+/// shared rollout).
+pub trait ValueSet<const N: usize>: Send + Sync {
+    /// The DS.
+    type Ds: DynamicalSystem<N>;
+    /// The safety function of one obstacle.
+    type Safety: SafetyFunction<N>;
+    /// The number of obstacles k.
+    fn len(&self) -> usize;
+    /// Whether there is no obstacle.
+    fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+    /// The DS that obstacle `i`'s value follows (`i < len()`; the same DS for every obstacle of a
+    /// well-formed set, which a filter checks).
+    fn ds_of(&self, i: usize) -> &Self::Ds;
+    /// Obstacle `i`'s safety function (`i < len()`).
+    fn safety_of(&self, i: usize) -> &Self::Safety;
+    /// Obstacle `i`'s predicted velocity ([`ValueInputs::obstacle_velocity`]; zero when static).
+    fn obstacle_velocity_of(&self, i: usize) -> SVector<f64, N>;
+    /// Every obstacle's V_i, grad V_i, minimiser and dV_i/dt at x, into `out[i]`; `out.len()`
+    /// must be `len()` ([`Error::DimensionMismatch`] otherwise). Allocates nothing.
+    fn evaluate_into(&self, x: &SVector<f64, N>, out: &mut [TimedSample<N>]) -> Result<(), Error>;
+}
+
+fn check_out_len(expected: usize, found: usize) -> Result<(), Error> {
+    if expected == found {
+        Ok(())
+    } else {
+        Err(Error::DimensionMismatch {
+            what: "output samples (one per obstacle)",
+            expected,
+            found,
+        })
+    }
+}
+
+impl<const N: usize, V: ValueFunction<N> + ValueInputs<N>> ValueSet<N> for Vec<V>
+where
+    V::Ds: Sync,
+    V::Safety: Sync,
+{
+    type Ds = V::Ds;
+    type Safety = V::Safety;
+    fn len(&self) -> usize {
+        self.as_slice().len()
+    }
+    fn ds_of(&self, i: usize) -> &Self::Ds {
+        self[i].ds()
+    }
+    fn safety_of(&self, i: usize) -> &Self::Safety {
+        self[i].safety()
+    }
+    fn obstacle_velocity_of(&self, i: usize) -> SVector<f64, N> {
+        self[i].obstacle_velocity()
+    }
+    fn evaluate_into(&self, x: &SVector<f64, N>, out: &mut [TimedSample<N>]) -> Result<(), Error> {
+        check_out_len(self.as_slice().len(), out.len())?;
+        for (slot, v) in out.iter_mut().zip(self) {
+            *slot = v.evaluate_timed(x)?;
+        }
+        Ok(())
+    }
+}
+
+impl<const N: usize, D: DynamicalSystem<N> + Sync, S: SafetyFunction<N> + Sync> ValueSet<N>
+    for RolloutValues<D, S>
+{
+    type Ds = D;
+    type Safety = S;
+    fn len(&self) -> usize {
+        RolloutValues::len(self)
+    }
+    fn ds_of(&self, _: usize) -> &D {
+        self.ds()
+    }
+    fn safety_of(&self, i: usize) -> &S {
+        &self.safeties()[i]
+    }
+    fn obstacle_velocity_of(&self, _: usize) -> SVector<f64, N> {
+        SVector::zeros()
+    }
+    fn evaluate_into(&self, x: &SVector<f64, N>, out: &mut [TimedSample<N>]) -> Result<(), Error> {
+        check_out_len(RolloutValues::len(self), out.len())?;
+        let samples = RolloutValues::evaluate(self, x)?;
+        for (slot, sample) in out.iter_mut().zip(samples.as_slice()) {
+            *slot = TimedSample {
+                sample: *sample,
+                time_derivative: 0.0,
+            };
+        }
+        Ok(())
+    }
+}
+
 /// T(x) and grad T(x) must be finite: V_L(x) overflows far from the attractor, and such a state
 /// cannot be certified (docs/math.md, "Non-finite values").
 pub(crate) fn check_horizon<const N: usize>(horizon: &HorizonTime<N>) -> Result<(), Error> {

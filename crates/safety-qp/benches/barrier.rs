@@ -45,8 +45,11 @@ fn bench(c: &mut Criterion) {
     let xs = ring(16, 2.5, Vector2::zeros());
     let mut g = c.benchmark_group("barrier_tick");
     for k in [1, 5] {
-        let filter =
-            BarrierFilter::new(values[..k].iter().collect(), BarrierSettings::default()).unwrap();
+        let filter = BarrierFilter::new(
+            values[..k].iter().collect::<Vec<_>>(),
+            BarrierSettings::default(),
+        )
+        .unwrap();
         g.bench_function(format!("spiral_closed_form_k{k}"), |b| {
             let mut i = 0;
             b.iter(|| {
@@ -91,14 +94,30 @@ fn bench(c: &mut Criterion) {
             )
         })
         .collect();
-    let filter =
-        BarrierFilter::new(lpv_values.iter().collect(), BarrierSettings::default()).unwrap();
+    let filter = BarrierFilter::new(
+        lpv_values.iter().collect::<Vec<_>>(),
+        BarrierSettings::default(),
+    )
+    .unwrap();
     g.bench_function("lpvds_rollout_k5", |b| {
         let mut i = 0;
         b.iter(|| {
             i = (i + 1) % lpv_xs.len();
             filter.reset();
             black_box(filter.filter(black_box(&lpv_xs[i])).unwrap())
+        })
+    });
+    let shared = BarrierFilter::new(
+        reach_value::RolloutValues::new(&lpv, lpv_balls.clone(), settings).unwrap(),
+        BarrierSettings::default(),
+    )
+    .unwrap();
+    g.bench_function("lpvds_shared_rollout_k5", |b| {
+        let mut i = 0;
+        b.iter(|| {
+            i = (i + 1) % lpv_xs.len();
+            shared.reset();
+            black_box(shared.filter(black_box(&lpv_xs[i])).unwrap())
         })
     });
 }

@@ -2,15 +2,13 @@
 //! (docs/math.md, "One filter over k obstacles" and "Recovery from V < 0").
 
 use crate::clarabel_qp::ClarabelQp;
-use crate::filters::{
-    check_gain, check_state, nominal_velocity, outcome, safety_sample, timed_value_sample,
-};
+use crate::filters::{check_gain, check_state, nominal_velocity, outcome, safety_sample};
 use crate::filters::{FilterOutcome, FilterStatus, InfeasiblePolicy, SafetyFilter};
 use crate::qp::{solve_small, Barrier, Constraint, QpSolution, MAX_ROWS};
 use crate::{Error, Fallback};
 use ds_models::{all_finite, DynamicalSystem};
 use nalgebra::SVector;
-use reach_value::{ValueFunction, ValueInputs};
+use reach_value::{TimedSample, ValueSample, ValueSet};
 use std::sync::Mutex;
 
 /// The most obstacles one [`BarrierFilter`] takes (a row for each V_i and h_i).
@@ -112,7 +110,9 @@ struct Memory<const N: usize> {
 /// and optionally grad V_L . (f + u) + alpha_VL V_L <= delta, delta >= 0 (Eq. qp-safety1).
 ///
 /// Each obstacle has its own value function V_i (built on the same DS), whose DS and safety
-/// function the filter uses, so f, V and h always match. Guarantees (docs/math.md, "One filter
+/// function the filter uses, so f, V and h always match: `V` is a [`ValueSet`], a `Vec` of
+/// single-obstacle value functions or a `reach_value::RolloutValues` (one rollout shared by the
+/// k obstacles). Guarantees (docs/math.md, "One filter
 /// over k obstacles"): a state whose nominal future is safe for every obstacle passes through
 /// unchanged (u = 0, `Passthrough`); from V_i >= 0 the V row keeps V_i >= 0, hence h_i >= 0; from
 /// V_i < 0 outside the obstacle the h row keeps h_i >= 0. The QP is solved exactly while at most
@@ -120,22 +120,22 @@ struct Memory<const N: usize> {
 /// subset of the rows that satisfies every row is the minimiser), by Clarabel (set up once, held
 /// by the filter) beyond. Obstacles can be moved between ticks through [`BarrierFilter::values_mut`].
 ///
-/// The tick allocates nothing on the exact path; the filter keeps a little state (the committed
-/// recovery direction, see [`Recovery`]) behind a mutex, cleared by [`BarrierFilter::reset`].
+/// The tick allocates nothing on the exact path; the filter keeps a little state (which
+/// obstacles are in recovery) behind a mutex, cleared by [`BarrierFilter::reset`].
 pub struct BarrierFilter<V, const N: usize> {
-    values: Vec<V>,
+    values: V,
     settings: BarrierSettings,
     memory: Mutex<Memory<N>>,
 }
 
 impl<V, const N: usize> BarrierFilter<V, N>
 where
-    V: ValueFunction<N> + ValueInputs<N>,
+    V: ValueSet<N>,
 {
     /// The filter over one value function per obstacle (1 to [`MAX_OBSTACLES`]), all built on
     /// the same DS (checked: same attractor and the same f at the attractor and one unit along
     /// each axis from it); gains positive, margin finite and >= 0.
-    pub fn new(values: Vec<V>, settings: BarrierSettings) -> Result<Self, Error> {
+    pub fn new(values: V, settings: BarrierSettings) -> Result<Self, Error> {
         check_gain("value gain alpha_V", settings.value_gain)?;
         check_gain("safety gain alpha_h", settings.safety_gain)?;
         if !settings.safety_margin.is_finite() {
@@ -184,14 +184,14 @@ where
 
 impl<V, const N: usize> BarrierFilter<V, N> {
     /// The value functions, one per obstacle.
-    pub fn values(&self) -> &[V] {
+    pub fn values(&self) -> &V {
         &self.values
     }
 
     /// The value functions, to move obstacle k between ticks (quasi-static moving obstacles:
     /// e.g. `ClosedFormValue::set_safety`). Replacing the DS of one of them is not checked
     /// again: keep every value function on the same DS.
-    pub fn values_mut(&mut self) -> &mut [V] {
+    pub fn values_mut(&mut self) -> &mut V {
         &mut self.values
     }
 
@@ -220,11 +220,11 @@ fn total_rows(obstacles: usize, slack: bool) -> usize {
 
 /// Every value function must be built on the same DS: same attractor, same f at the attractor
 /// and one unit along each axis from it (exact for copies of one model).
-fn check_same_ds<const N: usize, V: ValueInputs<N>>(values: &[V]) -> Result<(), Error> {
-    let first = values[0].ds();
+fn check_same_ds<const N: usize, V: ValueSet<N>>(values: &V) -> Result<(), Error> {
+    let first = values.ds_of(0);
     let attractor = first.attractor();
-    for (k, v) in values.iter().enumerate().skip(1) {
-        let ds = v.ds();
+    for k in 1..values.len() {
+        let ds = values.ds_of(k);
         let mut same = ds.attractor() == attractor;
         for j in 0..=N {
             let mut p = *attractor;
@@ -284,13 +284,30 @@ struct Term<const N: usize> {
 
 impl<const N: usize, V> SafetyFilter<N> for BarrierFilter<V, N>
 where
-    V: ValueFunction<N> + ValueInputs<N>,
+    V: ValueSet<N>,
 {
     fn filter(&self, x: &SVector<f64, N>) -> Result<FilterOutcome<N>, Error> {
         check_state(x)?;
-        let ds = self.values[0].ds();
+        let ds = self.values.ds_of(0);
         let f = nominal_velocity(ds, x)?;
         let s = &self.settings;
+        let k = self.values.len();
+        let blank = TimedSample {
+            sample: ValueSample {
+                value: 0.0,
+                gradient: SVector::zeros(),
+                minimiser: reach_value::Minimiser {
+                    time: 0.0,
+                    kind: reach_value::MinimiserKind::Start,
+                    tie: false,
+                    head_on: false,
+                },
+                horizon: 0.0,
+            },
+            time_derivative: 0.0,
+        };
+        let mut samples = [blank; MAX_OBSTACLES];
+        self.values.evaluate_into(x, &mut samples[..k])?;
         let mut terms = [Term {
             value: 0.0,
             value_gradient: SVector::zeros(),
@@ -300,12 +317,18 @@ where
             safety_gradient: SVector::zeros(),
             safety_rate: 0.0,
         }; MAX_OBSTACLES];
-        let k = self.values.len();
-        for (term, v) in terms.iter_mut().zip(&self.values) {
-            let timed = timed_value_sample(v, x)?;
-            let sample = timed.sample;
-            let h = safety_sample(v.safety(), x)?;
-            let velocity = v.obstacle_velocity();
+        for (i, (term, timed)) in terms.iter_mut().zip(&samples[..k]).enumerate() {
+            let sample = &timed.sample;
+            if !(sample.value.is_finite()
+                && all_finite(&sample.gradient)
+                && timed.time_derivative.is_finite())
+            {
+                return Err(Error::NotFinite {
+                    what: "V(x), grad V(x) or dV/dt",
+                });
+            }
+            let h = safety_sample(self.values.safety_of(i), x)?;
+            let velocity = self.values.obstacle_velocity_of(i);
             if !all_finite(&velocity) {
                 return Err(Error::NotFinite {
                     what: "obstacle velocity",

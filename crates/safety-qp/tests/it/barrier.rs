@@ -51,8 +51,11 @@ fn a_state_whose_future_is_safe_for_every_obstacle_passes_through_unchanged() {
             .iter()
             .map(|b| ClosedFormValue::new(&ds, *b, ClosedFormSettings::default()).unwrap())
             .collect();
-        let filter =
-            BarrierFilter::new(values.iter().collect(), BarrierSettings::default()).unwrap();
+        let filter = BarrierFilter::new(
+            values.iter().collect::<Vec<_>>(),
+            BarrierSettings::default(),
+        )
+        .unwrap();
         for _ in 0..50 {
             let x = state(&mut rng);
             if obstacles.iter().any(|b| b.value(&x) <= 0.0) {
@@ -194,7 +197,7 @@ fn compare_with_clarabel<D: ds_models::Flow<2>>(
         .iter()
         .map(|b| ClosedFormValue::new(ds, *b, ClosedFormSettings::default()).unwrap())
         .collect();
-    let filter = BarrierFilter::new(values.iter().collect(), settings).unwrap();
+    let filter = BarrierFilter::new(values.iter().collect::<Vec<_>>(), settings).unwrap();
     for x in states {
         if obstacles.iter().any(|b| b.value(x) <= 0.0) {
             continue;
@@ -502,7 +505,11 @@ fn in_three_dimensions_every_row_holds_after_the_tick() {
         .iter()
         .map(|b| ClosedFormValue::new(&ds, *b, ClosedFormSettings::default()).unwrap())
         .collect();
-    let filter = BarrierFilter::new(values.iter().collect(), BarrierSettings::default()).unwrap();
+    let filter = BarrierFilter::new(
+        values.iter().collect::<Vec<_>>(),
+        BarrierSettings::default(),
+    )
+    .unwrap();
     let mut rng = SmallRng::seed_from_u64(124);
     let mut corrected = 0;
     for _ in 0..400 {
@@ -610,4 +617,32 @@ fn a_moving_obstacle_adds_its_rates_to_the_rows() {
         passed > 100 && corrected > 30,
         "{passed} passed, {corrected} corrected"
     );
+}
+
+#[test]
+fn one_shared_rollout_gives_the_ticks_of_separate_rollouts() {
+    use reach_value::RolloutValues;
+    let mut rng = SmallRng::seed_from_u64(126);
+    let mut compared = 0;
+    for _ in 0..8 {
+        let ds = spiral(&mut rng);
+        let obstacles = balls(&mut rng, 4);
+        let separate: Vec<_> = obstacles
+            .iter()
+            .map(|b| RolloutValue::new(&ds, *b, RolloutSettings::default()).unwrap())
+            .collect();
+        let shared =
+            RolloutValues::new(&ds, obstacles.clone(), RolloutSettings::default()).unwrap();
+        let a = BarrierFilter::new(separate, BarrierSettings::default()).unwrap();
+        let b = BarrierFilter::new(shared, BarrierSettings::default()).unwrap();
+        for _ in 0..20 {
+            let x = state(&mut rng);
+            if obstacles.iter().any(|o| o.value(&x) <= 0.0) {
+                continue;
+            }
+            assert_eq!(a.filter(&x).unwrap(), b.filter(&x).unwrap(), "x = {x:?}");
+            compared += 1;
+        }
+    }
+    assert!(compared > 100, "{compared}");
 }

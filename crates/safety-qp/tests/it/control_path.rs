@@ -183,7 +183,21 @@ fn every_value_function_and_filter_tick_allocates_nothing() {
     )
     .unwrap();
     let barrier_rollout = BarrierFilter::new(vec![&rollout], BarrierSettings::default()).unwrap();
-    let filters: [(&str, &dyn SafetyFilter<2>); 10] = [
+    let barrier_shared = BarrierFilter::new(
+        reach_value::RolloutValues::new(
+            &ordinary,
+            vec![ball, second, third],
+            RolloutSettings::default(),
+        )
+        .unwrap(),
+        BarrierSettings::default(),
+    )
+    .unwrap();
+    let filters: [(&str, &dyn SafetyFilter<2>); 11] = [
+        (
+            "barrier filter over one shared rollout, three obstacles",
+            &barrier_shared,
+        ),
         ("barrier filter, one obstacle", &barrier),
         ("barrier filter, three obstacles", &barrier3),
         ("barrier filter over a rollout V", &barrier_rollout),
