@@ -26,7 +26,7 @@ pub const USAGE: &str =
       and every filter from every start, outcomes split by the sign of V(x0); writes
       <dir>/liveness.md and <dir>/liveness.json (default docs/). Families (comma-separated,
       default all): spiral, linear, lpvds, node, moving, sampled. Runs per family by default:
-      spiral 500, linear 200, lpvds 200, node 6, moving 300, sampled 600 (under 10 minutes on
+      spiral 300, linear 200, lpvds 200, node 4, moving 150, sampled 600 (about 8 minutes on
       2 shared cores); --runs-per-family (1 to 10000000) sets every family's. The issue's
       targets are stated for --runs-per-family 100000 (about a day on the analytic families,
       over a month on node). On node only the default filter and the geometric baselines run.
@@ -39,16 +39,18 @@ const DEFAULT_SEED: u64 = 12;
 /// The largest `--threads`.
 const MAX_THREADS: usize = 256;
 
-/// The default runs of each family, sized so that the default run takes minutes: the closed
-/// form is about 5 us per V on the spiral, 70 us on the non-normal linear DS (long horizons), the
-/// LPV-DS rollout 50 us, the Neural ODE rollout 1 to 35 ms.
+/// The default runs of each family, sized so that the default run takes minutes on 2 shared
+/// cores (measured at the default seed: about 0.4 s of one core per spiral start, 0.3 s linear,
+/// 0.5 s LPV-DS, 1 s moving, 0.1 s sampled, 30 s Neural ODE): the closed form is about 5 us per
+/// V on the spiral, 70 us on the non-normal linear DS (long horizons), the LPV-DS rollout 50 us,
+/// the Neural ODE rollout 1 to 35 ms, and a stalled run lasts its whole duration.
 fn default_runs(family: Family) -> usize {
     match family {
-        Family::Spiral => 500,
+        Family::Spiral => 300,
         Family::Linear => 200,
         Family::Lpvds => 200,
-        Family::Node => 6,
-        Family::Moving => 300,
+        Family::Node => 4,
+        Family::Moving => 150,
         Family::Sampled => 600,
     }
 }
