@@ -199,80 +199,61 @@ fn refine<const N: usize, P: Path<N>>(
     b: &Probe<N>,
     depth: usize,
 ) -> Result<(), Error> {
-    let (mut a, mut b) = (*a, *b);
-    // A march (a split next to the lower end, whose piece the envelope from that end certifies)
-    // continues on the rest of the interval at the same depth: only bisections go deeper. A
-    // march can need many short pieces where the bend bound is large (a path whose ball nearly
-    // reaches a star's centre), and each one costs a probe of the budget.
-    loop {
-        let (bend, radius) = path.bend(&a, &b);
-        let taylor = taylor_lower_bound(a.t, a.g, a.d, b.t, b.g, b.d, bend);
-        if a.d < 0.0 && b.d >= 0.0 && !a.minimiser && !b.minimiser && depth < MAX_DEPTH {
-            // A bracket whose whole interval lies above the best value by more than the tie
-            // tolerance holds neither the minimiser nor a tie with it: not worth locating.
-            if taylor > search.best.min(search.cap) + search.tie {
-                return Ok(());
-            }
-            let m = path.locate(&a, &b)?;
-            search.attained(m.g);
-            if m.t > a.t && m.t < b.t {
-                refine(path, search, &a, &m, depth + 1)?;
-                return refine(path, search, &m, &b, depth + 1);
-            }
-        }
-        let threshold = search.threshold();
-        if taylor >= threshold {
+    let (bend, radius) = path.bend(a, b);
+    let taylor = taylor_lower_bound(a.t, a.g, a.d, b.t, b.g, b.d, bend);
+    if a.d < 0.0 && b.d >= 0.0 && !a.minimiser && !b.minimiser && depth < MAX_DEPTH {
+        // A bracket whose whole interval lies above the best value by more than the tie
+        // tolerance holds neither the minimiser nor a tie with it: not worth locating.
+        if taylor > search.best.min(search.cap) + search.tie {
             return Ok(());
         }
-        // NaN bounds compare false and are never certified.
-        let ball = path.ball_bound(&a, radius);
-        let lower = if ball.is_nan() || taylor.is_nan() {
-            f64::NAN
-        } else {
-            ball.max(taylor)
-        };
-        if lower >= threshold {
-            return Ok(());
-        }
-        let (mut mid, mut side) = split(&a, &b, bend, threshold);
-        if side != Side::Middle {
-            // Where the bend bound comes from the size of the interval's ball (a concavity that
-            // grows as the ball nears a star's centre), halving the interval tightens it far more
-            // than marching with it: bisect.
-            let half = Probe {
-                t: 0.5 * (a.t + b.t),
-                ..a
-            };
-            if path.bend(&a, &half).0 < 0.25 * bend {
-                (mid, side) = (half.t, Side::Middle);
-            }
-        }
-        if depth >= MAX_DEPTH || search.budget == 0 || !(mid > a.t && mid < b.t) {
-            search.floor = search.floor.min(if lower.is_nan() {
-                f64::NEG_INFINITY
-            } else {
-                lower
-            });
-            return Ok(());
-        }
-        search.budget -= 1;
-        let m = path.probe(mid)?;
+        let m = path.locate(a, b)?;
         search.attained(m.g);
-        match side {
-            Side::Low => {
-                refine(path, search, &a, &m, depth + 1)?;
-                a = m;
-            }
-            Side::High => {
-                refine(path, search, &m, &b, depth + 1)?;
-                b = m;
-            }
-            Side::Middle => {
-                refine(path, search, &a, &m, depth + 1)?;
-                return refine(path, search, &m, &b, depth + 1);
-            }
+        if m.t > a.t && m.t < b.t {
+            refine(path, search, a, &m, depth + 1)?;
+            return refine(path, search, &m, b, depth + 1);
         }
     }
+    let threshold = search.threshold();
+    if taylor >= threshold {
+        return Ok(());
+    }
+    // NaN bounds compare false and are never certified.
+    let ball = path.ball_bound(a, radius);
+    let lower = if ball.is_nan() || taylor.is_nan() {
+        f64::NAN
+    } else {
+        ball.max(taylor)
+    };
+    if lower >= threshold {
+        return Ok(());
+    }
+    let (mut mid, side) = split(a, b, bend, threshold);
+    if side != Side::Middle {
+        // Where the bend bound comes from the size of the interval's ball (a concavity that
+        // grows as the ball nears a star's centre), halving the interval tightens it far more
+        // than marching with it: bisect.
+        let half = Probe {
+            t: 0.5 * (a.t + b.t),
+            ..*a
+        };
+        if path.bend(a, &half).0 < 0.25 * bend {
+            mid = half.t;
+        }
+    }
+    if depth >= MAX_DEPTH || search.budget == 0 || !(mid > a.t && mid < b.t) {
+        search.floor = search.floor.min(if lower.is_nan() {
+            f64::NEG_INFINITY
+        } else {
+            lower
+        });
+        return Ok(());
+    }
+    search.budget -= 1;
+    let m = path.probe(mid)?;
+    search.attained(m.g);
+    refine(path, search, a, &m, depth + 1)?;
+    refine(path, search, &m, b, depth + 1)
 }
 
 /// Which piece of a split is the one its envelope certifies.
