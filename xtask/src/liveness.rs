@@ -337,6 +337,7 @@ fn counts_json(c: &Counts) -> Value {
         "failed": c.failed,
         "escaped": c.escaped,
         "collided": c.collided,
+        "struck": c.struck,
     })
 }
 
@@ -387,10 +388,12 @@ fn tally_json(family: Family, t: &Tally) -> Value {
         "failed": t.all.failed,
         "escaped": t.all.escaped,
         "collided": t.all.collided,
+        "struck": t.all.struck,
         "lowest_h": number(t.lowest_safety),
         "safe_start": counts_json(&t.safe_start),
         "unsafe_start": counts_json(&t.unsafe_start),
         "obstacles_apart": counts_json(&t.apart),
+        "obstacles_apart_unsafe_start": counts_json(&t.apart_unsafe_start),
         "intervention": {
             "runs": i.runs,
             "rate": number(i.rate()),
@@ -608,7 +611,7 @@ fn report_markdown(
         "Made by `{command}` (seed {seed}) in {seconds:.0} s on {machine}. The numbers come from `crates/liveness` (`cargo xtask liveness --help` for the flags); `docs/liveness.json` holds the same with the failing cases.\n\n"
     ));
     md.push_str(
-        "Every start is run by the nominal DS and by each filter. *reached / stalled / timed out / failed*: how the run ended (failed: a filter error, a non-finite value, or an escape beyond the escape radius); *collided*: h < 0 at some RK4 stage (sampled loop: some plant step), whatever the end; in brackets, the collisions among the runs whose scene has its obstacles apart (outer discs pairwise disjoint), where the geometric baselines' guarantees apply. *V(x0) >= 0* and *V(x0) < 0* split the starts by the certified value of the union of the obstacles at x0 (the least of their own closed-form or rollout values). *Intervention*: over the runs whose nominal future is safe (V(x0) >= 0; moving obstacles: the nominal run never meets h < 0), the fraction of ticks that were not a passthrough, and the mean total effort (sum of ||u|| dt, m). *Time / nominal*: mean (max) of the filtered time to goal over the nominal one, where both reach it. The default filter is marked (default); CBF-on-V alone is not claimed safe from V < 0 and is reported only.\n\n",
+        "Every start is run by the nominal DS and by each filter. *reached / stalled / timed out / failed*: how the run ended (failed: a filter error, a non-finite value, or an escape beyond the escape radius); *collided*: h < 0 at some RK4 stage (sampled loop: some plant step), whatever the end, except *struck* runs (in the JSON), where a jumping obstacle landed on the state (h < 0 at the first evaluation after the jump: no filter can prevent it); in brackets, the collisions among the runs whose scene has its obstacles apart (outer discs pairwise disjoint), where the geometric baselines' guarantees apply. *V(x0) >= 0* and *V(x0) < 0* split the starts by the certified value of the union of the obstacles at x0 (the least of their own closed-form or rollout values). *Intervention*: over the runs whose nominal future is safe (V(x0) >= 0; moving obstacles: the nominal run never meets h < 0), the fraction of ticks that were not a passthrough, and the mean total effort (sum of ||u|| dt, m). *Time / nominal*: mean (max) of the filtered time to goal over the nominal one, where both reach it. The default filter is marked (default); CBF-on-V alone is not claimed safe from V < 0 and is reported only.\n\n",
     );
     for (settings, runs, r) in reports {
         md.push_str(&format!("## {}\n\n", r.family.key()));
@@ -625,13 +628,18 @@ fn report_markdown(
         if r.tallies.len() < Method::ALL.len() {
             md.push_str("Only the default filter and the geometric baselines run on this family: every tick of a value filter integrates a rollout of the model.\n\n");
         }
-        md.push_str("| filter | reached | stalled | timed out | failed (escaped) | collided (obstacles apart) | V(x0) >= 0 reached | V(x0) < 0 reached | intervention rate | mean effort | time / nominal | lowest h |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+        md.push_str("| filter | reached | stalled | timed out | failed (escaped) | collided (obstacles apart) | V(x0) >= 0 reached | V(x0) < 0 reached (obstacles apart) | intervention rate | mean effort | time / nominal | lowest h |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n");
         for t in &r.tallies {
             let name = if t.method == DEFAULT_METHOD {
                 format!("{} (default)", t.method.name())
             } else {
                 t.method.name().to_string()
             };
+            let unsafe_reached = format!(
+                "{} ({})",
+                fraction(t.unsafe_start.reached, t.unsafe_start.runs),
+                fraction(t.apart_unsafe_start.reached, t.apart_unsafe_start.runs)
+            );
             md.push_str(&format!(
                 "| {name} | {} | {} | {} | {} ({}) | {} ({} of {}) | {} | {} | {} | {:.4} | {} | {} |\n",
                 fraction(t.all.reached, t.all.runs),
@@ -643,7 +651,7 @@ fn report_markdown(
                 t.apart.collided,
                 t.apart.runs,
                 fraction(t.safe_start.reached, t.safe_start.runs),
-                fraction(t.unsafe_start.reached, t.unsafe_start.runs),
+                unsafe_reached,
                 if t.intervention.runs == 0 {
                     "-".to_string()
                 } else {

@@ -1,7 +1,9 @@
 //! The runner: every filter from every start of a scene, the runs summarised and tallied.
 
 use crate::obstacle::Obstacle;
-use crate::scene::{draw_scene, Family, FamilySettings, Models, Scene, MAX_RUNS_PER_FAMILY};
+use crate::scene::{
+    draw_scene, Family, FamilySettings, Models, MotionKind, Scene, MAX_RUNS_PER_FAMILY,
+};
 use crate::values::{visit, SceneValue, Visit};
 use crate::Error;
 use closed_loop::{simulate_moving, simulate_sampled, RunOutcome, Trace};
@@ -13,7 +15,7 @@ use safety_qp::{
     FilterStatus, InfeasiblePolicy, ModulationFilter, ModulationSettings, Nominal, SafetyFilter,
     StackedFilter, StackedSettings, TailEffect,
 };
-use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
 
 /// The failing runs kept per filter and family ([`Tally::cases`]).
 pub const MAX_CASES: usize = 8;
@@ -157,6 +159,11 @@ struct Watched<F> {
     attractor: Vector2<f64>,
     farthest: AtomicU64,
     lowest: AtomicU64,
+    /// A jump has just placed the moving obstacle: the next evaluation checks whether it landed
+    /// on the state.
+    jumped: AtomicBool,
+    /// It did: h < 0 at the first evaluation after the jump.
+    struck: AtomicBool,
     evaluations: AtomicUsize,
     interventions: AtomicUsize,
     correction: AtomicU64,
@@ -169,6 +176,8 @@ impl<F> Watched<F> {
             attractor,
             farthest: AtomicU64::new(0f64.to_bits()),
             lowest: AtomicU64::new(f64::INFINITY.to_bits()),
+            jumped: AtomicBool::new(false),
+            struck: AtomicBool::new(false),
             evaluations: AtomicUsize::new(0),
             interventions: AtomicUsize::new(0),
             correction: AtomicU64::new(0f64.to_bits()),
@@ -186,6 +195,7 @@ impl<F> Watched<F> {
             ticks: self.evaluations.load(Ordering::Relaxed),
             intervening_ticks: self.interventions.load(Ordering::Relaxed),
             effort: load(&self.correction) * step / 4.0,
+            struck: self.struck.load(Ordering::Relaxed),
         }
     }
 }
@@ -206,6 +216,9 @@ impl<F: SafetyFilter<2>> SafetyFilter<2> for Watched<F> {
             &self.correction,
             load(&self.correction) + outcome.correction.norm(),
         );
+        if self.jumped.swap(false, Ordering::Relaxed) && outcome.safety < 0.0 {
+            self.struck.store(true, Ordering::Relaxed);
+        }
         if outcome.safety < load(&self.lowest) {
             store(&self.lowest, outcome.safety);
         }
@@ -305,6 +318,8 @@ pub struct RunSummary {
     pub intervening_ticks: usize,
     /// Total effort: the sum over ticks of ||u|| times the time the tick is in force (m).
     pub effort: f64,
+    /// A jumping obstacle landed on the state (h < 0 at the first evaluation after the jump).
+    pub struck: bool,
 }
 
 impl RunSummary {
@@ -313,9 +328,10 @@ impl RunSummary {
         matches!(self.end, End::Closed(RunOutcome::Reached { .. }))
     }
 
-    /// h < 0 somewhere (Trace::lowest_safety < 0).
+    /// h < 0 somewhere (Trace::lowest_safety < 0), unless a jumping obstacle landed on the
+    /// state ([`RunSummary::struck`]).
     pub fn collided(&self) -> bool {
-        self.lowest_safety.is_some_and(|h| h < 0.0)
+        !self.struck && self.lowest_safety.is_some_and(|h| h < 0.0)
     }
 
     /// The time the goal was reached.
@@ -345,6 +361,7 @@ impl RunSummary {
             ticks,
             intervening_ticks,
             effort,
+            struck: false,
         }
     }
 }
@@ -434,8 +451,11 @@ impl Visit for RunStart<'_, '_> {
                 }
                 if let Some(motion) = &scene.motion {
                     let centre = motion.centre_at(t);
-                    if placed[motion.obstacle].centre() != centre {
-                        let k = motion.obstacle;
+                    let k = motion.obstacle;
+                    if placed[k].centre() != centre {
+                        if motion.kind == MotionKind::Jump {
+                            w.jumped.store(true, Ordering::Relaxed);
+                        }
                         placed[k] = placed[k].moved_to(centre).map_err(Halt::Error)?;
                         match &mut w.filter {
                             // Moved in its own value function: the recovery memory stays.
@@ -445,11 +465,21 @@ impl Visit for RunStart<'_, '_> {
                             other => *other = build_filter(method, ds, &placed, build, settings)?,
                         }
                     }
+                    // The default filter predicts the motion (its rows get dV/dt and dh/dt);
+                    // the baselines see the obstacle where it is (quasi-static).
+                    if let SceneFilter::Barrier(f) = &mut w.filter {
+                        f.values_mut()[k]
+                            .set_velocity(motion.velocity_at(t))
+                            .map_err(Error::from)?;
+                    }
                 }
                 Ok(())
             });
             match result {
-                Ok(trace) => Ok(RunSummary::of(&trace, 1, settings.run.step)),
+                Ok(trace) => Ok(RunSummary {
+                    struck: watched.struck.load(Ordering::Relaxed),
+                    ..RunSummary::of(&trace, 1, settings.run.step)
+                }),
                 Err(Halt::Escaped { time, distance }) => {
                     Ok(watched.escaped(time, distance, settings.run.step))
                 }
@@ -496,8 +526,11 @@ pub struct Counts {
     pub failed: usize,
     /// Stopped beyond [`ESCAPE_RADIUS`] L from x*.
     pub escaped: usize,
-    /// Met h < 0.
+    /// Met h < 0 (not counting runs struck by a jumping obstacle).
     pub collided: usize,
+    /// Struck: a jumping obstacle landed on the state (h < 0 at the first evaluation after the
+    /// jump), a collision no filter can prevent; reported, not counted as collided.
+    pub struck: usize,
 }
 
 impl Counts {
@@ -518,6 +551,9 @@ impl Counts {
         if r.collided() {
             self.collided += 1;
         }
+        if r.struck {
+            self.struck += 1;
+        }
     }
 
     fn merge(&mut self, o: &Counts) {
@@ -528,6 +564,7 @@ impl Counts {
         self.failed += o.failed;
         self.escaped += o.escaped;
         self.collided += o.collided;
+        self.struck += o.struck;
     }
 }
 
@@ -619,6 +656,8 @@ pub struct Tally {
     pub unsafe_start: Counts,
     /// Runs in scenes whose obstacles are apart ([`Scene::obstacles_apart`]).
     pub apart: Counts,
+    /// Runs from V(x0) < 0 in scenes whose obstacles are apart.
+    pub apart_unsafe_start: Counts,
     /// The lowest h of every run (+inf before any).
     pub lowest_safety: f64,
     /// Interventions where the nominal future is safe.
@@ -639,6 +678,7 @@ impl Tally {
             safe_start: Counts::default(),
             unsafe_start: Counts::default(),
             apart: Counts::default(),
+            apart_unsafe_start: Counts::default(),
             lowest_safety: f64::INFINITY,
             intervention: Intervention::default(),
             time_to_goal: TimeRatio::default(),
@@ -656,6 +696,9 @@ impl Tally {
         }
         if record.apart {
             self.apart.add(r);
+            if !record.safe_start() {
+                self.apart_unsafe_start.add(r);
+            }
         }
         if let Some(h) = r.lowest_safety {
             self.lowest_safety = self.lowest_safety.min(h);
@@ -774,6 +817,7 @@ impl FamilyReport {
             t.safe_start.merge(&o.safe_start);
             t.unsafe_start.merge(&o.unsafe_start);
             t.apart.merge(&o.apart);
+            t.apart_unsafe_start.merge(&o.apart_unsafe_start);
             t.lowest_safety = t.lowest_safety.min(o.lowest_safety);
             let (a, b) = (&mut t.intervention, &o.intervention);
             a.runs += b.runs;
@@ -874,6 +918,7 @@ impl<'a> Benchmark<'a> {
         visit(
             &scene.ds,
             self.settings.eta,
+            scene.motion.is_some(),
             RunStart {
                 scene,
                 settings: &self.settings,

@@ -328,6 +328,17 @@ pub struct Motion {
 }
 
 impl Motion {
+    /// The velocity at time t (s): (to - from) / arrival while a constant-velocity motion is
+    /// under way, zero otherwise (a jump has no velocity to predict).
+    pub fn velocity_at(&self, t: f64) -> Vector2<f64> {
+        match self.kind {
+            MotionKind::ConstantVelocity if t < self.arrival => {
+                (self.to - self.from) / self.arrival
+            }
+            _ => Vector2::zeros(),
+        }
+    }
+
     /// The centre at time t (s).
     pub fn centre_at(&self, t: f64) -> Vector2<f64> {
         if t >= self.arrival {
@@ -377,16 +388,34 @@ impl Scene<'_> {
     }
 
     /// Whether the obstacles' outer discs (about their centres, of radius
-    /// [`Obstacle::outer_radius`]) are pairwise disjoint at t = 0, so that no two obstacles
-    /// touch: the condition under which the geometric baselines' guarantees hold (CBF-on-h on the
-    /// union needs a smooth h, modulation's product of Gamma weights separate obstacles).
+    /// [`Obstacle::outer_radius`]) are pairwise disjoint at t = 0 and, for a moving obstacle,
+    /// where it comes to rest too, so that no two obstacles touch: the condition under which the
+    /// geometric baselines' guarantees hold (CBF-on-h on the union needs a smooth h, modulation's
+    /// product of Gamma weights separate obstacles), and outside which obstacles can form a
+    /// concave union whose corner traps any local filter (docs/liveness.md).
     pub fn obstacles_apart(&self) -> bool {
-        let o = &self.obstacles;
-        (0..o.len()).all(|i| {
-            (0..i).all(|j| {
-                (o[i].centre() - o[j].centre()).norm() > o[i].outer_radius() + o[j].outer_radius()
+        let apart = |o: &[Obstacle]| {
+            (0..o.len()).all(|i| {
+                (0..i).all(|j| {
+                    (o[i].centre() - o[j].centre()).norm()
+                        > o[i].outer_radius() + o[j].outer_radius()
+                })
             })
-        })
+        };
+        let at_rest = match &self.motion {
+            Some(m) => {
+                let mut o = self.obstacles.clone();
+                match o[m.obstacle].moved_to(m.to) {
+                    Ok(moved) => {
+                        o[m.obstacle] = moved;
+                        apart(&o)
+                    }
+                    Err(_) => false,
+                }
+            }
+            None => true,
+        };
+        apart(&self.obstacles) && at_rest
     }
 
     /// The union of the obstacles at t = 0 (its h is the minimum of theirs).
@@ -564,6 +593,7 @@ pub(crate) fn draw_scene<'a>(
             || !visit(
                 &ds,
                 settings.eta,
+                false,
                 Constructs {
                     obstacles: &obstacles,
                 },
@@ -596,6 +626,7 @@ pub(crate) fn draw_scene<'a>(
                     if visit(
                         &ds,
                         settings.eta,
+                        false,
                         Constructs {
                             obstacles: &[o, o.moved_to(m.to)?],
                         },

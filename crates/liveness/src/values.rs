@@ -5,9 +5,10 @@ use crate::obstacle::Obstacle;
 use crate::scene::SceneDs;
 use ds_models::{DynamicalSystem, Flow};
 use geometry::Union;
+use nalgebra::Vector2;
 use reach_value::{
-    ClosedFormSettings, ClosedFormValue, Horizon, HorizonRule, RolloutSettings, RolloutValue,
-    ValueFunction, ValueInputs,
+    ClosedFormSettings, ClosedFormValue, Horizon, HorizonCap, HorizonRule, MovingObstacle,
+    Predictive, RolloutSettings, RolloutValue, ValueFunction, ValueInputs,
 };
 
 /// A value function of a scene: V with the DS and h it is built on, whose obstacle can be
@@ -15,6 +16,27 @@ use reach_value::{
 pub(crate) trait SceneValue: ValueFunction<2> + ValueInputs<2> {
     /// Replaces the obstacles (on error the old ones stay).
     fn replace(&mut self, safety: Union<Obstacle>) -> Result<(), reach_value::Error>;
+    /// Sets the obstacle's predicted velocity (m/s). A static value function cannot predict
+    /// motion: it accepts zero only, and refuses anything else as
+    /// [`reach_value::Error::CapNeedsStaticObstacle`] (a capped value asked to move).
+    fn set_velocity(&mut self, velocity: Vector2<f64>) -> Result<(), reach_value::Error> {
+        if velocity == Vector2::zeros() {
+            Ok(())
+        } else {
+            Err(reach_value::Error::CapNeedsStaticObstacle)
+        }
+    }
+}
+
+/// A value function that predicts its obstacle's constant-velocity motion inside the rollout
+/// (the moving family: the filter's rows get dV/dt and dh/dt; docs/math.md "Moving obstacles").
+impl<V: Predictive<2> + SceneValue> SceneValue for MovingObstacle<V, 2> {
+    fn replace(&mut self, safety: Union<Obstacle>) -> Result<(), reach_value::Error> {
+        self.value_mut().replace(safety)
+    }
+    fn set_velocity(&mut self, velocity: Vector2<f64>) -> Result<(), reach_value::Error> {
+        MovingObstacle::set_velocity(self, velocity)
+    }
 }
 
 impl<D: Flow<2>> SceneValue for ClosedFormValue<D, Union<Obstacle>> {
@@ -72,24 +94,59 @@ pub(crate) trait Visit {
         V: SceneValue;
 }
 
-/// Runs `work` on the scene's DS with its value functions (eta = `eta`).
-pub(crate) fn visit<W: Visit>(ds: &SceneDs<'_>, eta: f64, work: W) -> W::Output {
-    match ds {
-        SceneDs::Spiral(d) => {
+/// Runs `work` on the scene's DS with its value functions (eta = `eta`). With `predicted` (the
+/// moving family) every value function predicts its obstacle's motion ([`MovingObstacle`],
+/// which needs the h_eta cap off); the runner sets the velocity as the obstacle moves.
+pub(crate) fn visit<W: Visit>(ds: &SceneDs<'_>, eta: f64, predicted: bool, work: W) -> W::Output {
+    let uncapped = |s: ClosedFormSettings| ClosedFormSettings {
+        cap: HorizonCap::Off,
+        ..s
+    };
+    let uncapped_rollout = |s: RolloutSettings| RolloutSettings {
+        cap: HorizonCap::Off,
+        ..s
+    };
+    let still = Vector2::zeros();
+    match (ds, predicted) {
+        (SceneDs::Spiral(d), false) => {
             let s = closed_form_settings(eta);
             work.visit(d, &|o| ClosedFormValue::new(d, o, s))
         }
-        SceneDs::Linear(d) => {
+        (SceneDs::Spiral(d), true) => {
+            let s = uncapped(closed_form_settings(eta));
+            work.visit(d, &|o| {
+                MovingObstacle::new(ClosedFormValue::new(d, o, s)?, still)
+            })
+        }
+        (SceneDs::Linear(d), false) => {
             let s = closed_form_settings(eta);
             work.visit(d, &|o| ClosedFormValue::new(d, o, s))
         }
-        SceneDs::Lpvds(d) => {
+        (SceneDs::Linear(d), true) => {
+            let s = uncapped(closed_form_settings(eta));
+            work.visit(d, &|o| {
+                MovingObstacle::new(ClosedFormValue::new(d, o, s)?, still)
+            })
+        }
+        (SceneDs::Lpvds(d), false) => {
             let s = rollout_settings(eta);
             work.visit(*d, &|o| RolloutValue::new(*d, o, s))
         }
-        SceneDs::Node(d) => {
+        (SceneDs::Lpvds(d), true) => {
+            let s = uncapped_rollout(rollout_settings(eta));
+            work.visit(*d, &|o| {
+                MovingObstacle::new(RolloutValue::new(*d, o, s)?, still)
+            })
+        }
+        (SceneDs::Node(d), false) => {
             let s = rollout_settings(eta);
             work.visit(*d, &|o| RolloutValue::new(*d, o, s))
+        }
+        (SceneDs::Node(d), true) => {
+            let s = uncapped_rollout(rollout_settings(eta));
+            work.visit(*d, &|o| {
+                MovingObstacle::new(RolloutValue::new(*d, o, s)?, still)
+            })
         }
     }
 }
