@@ -193,7 +193,21 @@ fn every_value_function_and_filter_tick_allocates_nothing() {
         BarrierSettings::default(),
     )
     .unwrap();
-    let filters: [(&str, &dyn SafetyFilter<2>); 11] = [
+    let uncapped = ClosedFormSettings {
+        cap: reach_value::HorizonCap::Off,
+        ..ClosedFormSettings::default()
+    };
+    let predicted = reach_value::MovingObstacle::new(
+        ClosedFormValue::new(&ordinary, ball, uncapped).unwrap(),
+        Vector2::new(0.3, -0.2),
+    )
+    .unwrap();
+    let barrier_moving = BarrierFilter::new(vec![&predicted], BarrierSettings::default()).unwrap();
+    let filters: [(&str, &dyn SafetyFilter<2>); 12] = [
+        (
+            "barrier filter over a moving obstacle's predicted V",
+            &barrier_moving,
+        ),
         (
             "barrier filter over one shared rollout, three obstacles",
             &barrier_shared,
