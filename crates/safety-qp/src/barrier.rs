@@ -22,6 +22,9 @@ const MAX_FILTER_ROWS: usize = 2 * MAX_OBSTACLES + 2;
 /// rounding of grad V . f on a grazing rollout must not read as an intervention).
 const PASS_TOL: f64 = 1e-10;
 
+/// The largest correction the filter takes with a V row in it, in units of ||f||.
+const MAX_CORRECTION: f64 = 10.0;
+
 /// The Lyapunov condition of Eq. (qp-safety1), relaxed by a slack:
 /// grad V_L . (f + u) + alpha_VL V_L <= delta, delta >= 0, at a cost w delta^2.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -448,6 +451,7 @@ where
             &mut memory,
             rows.as_slice(),
             fallback.as_slice(),
+            terms.len(),
             weight,
             s.infeasible,
             &f,
@@ -481,15 +485,23 @@ fn timed_row<const N: usize>(
 /// rest is feasible, so an obstacle whose V row is dropped keeps its h row. The V rows are listed
 /// most urgent first (obstacles in recovery by their minimiser time tau*, then the others), so
 /// the least urgent goes first. Returns (u, delta, status).
+#[allow(clippy::too_many_arguments)]
 fn solve_rows<const N: usize>(
     memory: &mut Memory<N>,
     rows: &[Constraint<N>],
     fallback: &[Constraint<N>],
+    h_rows: usize,
     slack_weight: Option<f64>,
     policy: InfeasiblePolicy,
     nominal: &SVector<f64, N>,
 ) -> Result<(SVector<f64, N>, f64, FilterStatus), Error> {
-    match solve_all(memory, rows, slack_weight)? {
+    // Nearly parallel rows with different bounds (a V row whose gradient lies almost along the
+    // h row, as on a box's medial segment) have a minimiser far away: a correction of 10^4 times
+    // ||f|| was seen, which leaves the workspace in one step. A solution that needs more than
+    // MAX_CORRECTION ||f|| is treated as infeasible (the fallback keeps every h row).
+    let limit = MAX_CORRECTION * nominal.norm();
+    let bounded = |s: &QpSolution<N>| s.correction.norm() <= limit;
+    match solve_all(memory, rows, slack_weight)?.filter(bounded) {
         Some(s) => {
             let status = if s.active == 0 {
                 FilterStatus::Passthrough
@@ -501,7 +513,10 @@ fn solve_rows<const N: usize>(
         None => match policy {
             InfeasiblePolicy::Priority => {
                 for kept in (0..fallback.len()).rev() {
-                    if let Some(s) = solve_all(memory, &fallback[..kept], slack_weight)? {
+                    // The h rows alone are taken whatever their correction (safety first).
+                    let solved = solve_all(memory, &fallback[..kept], slack_weight)?
+                        .filter(|s| kept <= h_rows || bounded(s));
+                    if let Some(s) = solved {
                         let fallback = Fallback::Priority { kept };
                         return Ok((s.correction, s.slack, FilterStatus::Infeasible { fallback }));
                     }
