@@ -7,5 +7,6 @@
 mod bad_input;
 mod common;
 mod moving;
+mod regressions;
 mod scenes;
 mod targets;
