@@ -245,6 +245,11 @@ fn compare_with_clarabel<D: ds_models::Flow<2>>(
             }
             continue;
         };
+        if qp.correction.norm() > 10.0 * f.norm() {
+            // Beyond the filter's correction limit: treated as infeasible (the fallback).
+            assert!(matches!(tick.status, FilterStatus::Infeasible { .. }));
+            continue;
+        }
         assert!(
             !matches!(tick.status, FilterStatus::Infeasible { .. }),
             "x = {x:?}: Clarabel solves {rows:?}"
