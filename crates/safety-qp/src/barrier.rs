@@ -446,6 +446,13 @@ where
         {
             rows.push(*row);
         }
+        // A row that overflowed (a huge gain times V or h, a huge dh/dt) would compare as
+        // satisfied: an error, never a tick (docs/math.md, "Non-finite values").
+        if !fallback.as_slice().iter().all(Constraint::is_finite) {
+            return Err(Error::NotFinite {
+                what: "a barrier row (a gain times V or h, or a rate, overflows)",
+            });
+        }
         let weight = s.lyapunov.map(|l| l.weight);
         let solved = solve_rows(
             &mut memory,

@@ -489,6 +489,31 @@ fn bad_settings_and_mismatched_models_are_typed_errors() {
         let e = err(vec![&v], s).expect(what);
         assert!(e.to_string().contains(what), "{e} should name {what}");
     }
+    // A gain so large that alpha V overflows makes a row infinite, which would compare as
+    // satisfied: an error, never a Passthrough (found by review: V = -1.7 passed through).
+    let head_on = SpiralDs::new(SpiralSettings {
+        decay_rate: 0.5,
+        angular_rate: 2.0,
+        attractor: Vector2::zeros(),
+    })
+    .unwrap();
+    let big = ClosedFormValue::new(
+        &head_on,
+        Ball::new(Vector2::new(0.0, -3.0), 2.0).unwrap(),
+        ClosedFormSettings::default(),
+    )
+    .unwrap();
+    let x = Vector2::new(4.0, 0.0);
+    assert!(big.evaluate(&x).unwrap().value < 0.0);
+    let huge = BarrierFilter::new(
+        vec![&big],
+        BarrierSettings {
+            value_gain: f64::MAX,
+            ..d
+        },
+    )
+    .unwrap();
+    assert!(matches!(huge.filter(&x), Err(Error::NotFinite { .. })));
     // A non-finite state is an error, never a tick.
     let filter = BarrierFilter::new(vec![&v], d).unwrap();
     assert!(matches!(
