@@ -2,7 +2,9 @@
 //! (docs/math.md, "One filter over k obstacles" and "Recovery from V < 0").
 
 use crate::clarabel_qp::ClarabelQp;
-use crate::filters::{check_gain, check_state, nominal_velocity, outcome, safety_sample};
+use crate::filters::{
+    check_gain, check_state, check_timed, nominal_velocity, outcome, safety_sample,
+};
 use crate::filters::{FilterOutcome, FilterStatus, InfeasiblePolicy, SafetyFilter};
 use crate::qp::{solve_small, Barrier, Constraint, QpSolution, MAX_ROWS};
 use crate::{Error, Fallback};
@@ -321,15 +323,8 @@ where
             safety_rate: 0.0,
         }; MAX_OBSTACLES];
         for (i, (term, timed)) in terms.iter_mut().zip(&samples[..k]).enumerate() {
+            check_timed(timed)?;
             let sample = &timed.sample;
-            if !(sample.value.is_finite()
-                && all_finite(&sample.gradient)
-                && timed.time_derivative.is_finite())
-            {
-                return Err(Error::NotFinite {
-                    what: "V(x), grad V(x) or dV/dt",
-                });
-            }
             let h = safety_sample(self.values.safety_of(i), x)?;
             let velocity = self.values.obstacle_velocity_of(i);
             if !all_finite(&velocity) {

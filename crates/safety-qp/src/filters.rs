@@ -195,9 +195,16 @@ pub(crate) fn timed_value_sample<const N: usize>(
     x: &SVector<f64, N>,
 ) -> Result<TimedSample<N>, Error> {
     let t = value.evaluate_timed(x)?;
+    check_timed(&t)?;
+    Ok(t)
+}
+
+/// A V(x), grad V(x) and dV/dt that are not all finite are an error (a NaN row would read as
+/// satisfied).
+pub(crate) fn check_timed<const N: usize>(t: &TimedSample<N>) -> Result<(), Error> {
     let v = &t.sample;
     if v.value.is_finite() && all_finite(&v.gradient) && t.time_derivative.is_finite() {
-        Ok(t)
+        Ok(())
     } else {
         Err(Error::NotFinite {
             what: "V(x), grad V(x) or dV/dt",
