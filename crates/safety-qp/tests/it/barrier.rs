@@ -134,6 +134,16 @@ fn per_obstacle_values_agree_with_the_value_of_the_union() {
     assert!(checked > 300, "{checked}");
 }
 
+/// The documented CBF row on h of ball `b` at x for the nominal f, on h - `margin`.
+fn h_row(b: &Ball<2>, x: &Vector2<f64>, f: &Vector2<f64>, gain: f64, margin: f64) -> Constraint<2> {
+    let h = b.evaluate(x);
+    Constraint {
+        normal: h.gradient,
+        slack: 0.0,
+        bound: -(h.gradient.dot(f) + gain * (h.value - margin)),
+    }
+}
+
 /// The rows a fresh filter (nothing in recovery yet) builds at x, by the documented rule.
 fn documented_rows<V: ValueFunction<2>>(
     values: &[V],
@@ -147,14 +157,9 @@ fn documented_rows<V: ValueFunction<2>>(
     let m = settings.safety_margin;
     for (v, b) in values.iter().zip(obstacles) {
         let sample = v.evaluate(x).unwrap();
-        let h = b.evaluate(x);
         let recovering = sample.value < 0.0;
         if recovering {
-            h_rows.push(Constraint {
-                normal: h.gradient,
-                slack: 0.0,
-                bound: -(h.gradient.dot(f) + settings.safety_gain * (h.value - m)),
-            });
+            h_rows.push(h_row(b, x, f, settings.safety_gain, m));
         }
         let target = if recovering {
             sample.value - m
@@ -220,17 +225,12 @@ fn compare_with_clarabel<D: ds_models::Flow<2>>(
                 .iter()
                 .zip(obstacles)
                 .map(|(v, b)| {
-                    let h = b.evaluate(x);
                     let m = if v.evaluate(x).unwrap().value < 0.0 {
                         settings.safety_margin
                     } else {
                         0.0
                     };
-                    Constraint {
-                        normal: h.gradient,
-                        slack: 0.0,
-                        bound: -(h.gradient.dot(&f) + settings.safety_gain * (h.value - m)),
-                    }
+                    h_row(b, x, &f, settings.safety_gain, m)
                 })
                 .collect();
             let mut only_h = ClarabelQp::<2>::new(h_rows.len(), None).unwrap();
@@ -355,28 +355,10 @@ fn a_moved_obstacle_gives_the_tick_of_a_filter_built_there() {
     let ball = Ball::new(Vector2::new(1.0, 0.5), 0.3).unwrap();
     let other = Ball::new(Vector2::new(-1.2, -0.4), 0.25).unwrap();
     let moving = Translated::new(ball, Vector2::zeros()).unwrap();
-    let mut filter = BarrierFilter::new(
-        vec![
-            ClosedFormValue::new(&ds, moving, ClosedFormSettings::default()).unwrap(),
-            ClosedFormValue::new(
-                &ds,
-                Translated::new(other, Vector2::zeros()).unwrap(),
-                ClosedFormSettings::default(),
-            )
-            .unwrap(),
-        ],
-        BarrierSettings::default(),
-    )
-    .unwrap();
-    let mut compared = 0;
-    for _ in 0..40 {
-        let offset = Vector2::new(rng.random_range(-0.5..0.5), rng.random_range(-0.5..0.5));
-        let mut moved = moving;
-        moved.set_offset(offset).unwrap();
-        filter.values_mut()[0].set_safety(moved).unwrap();
-        let fresh = BarrierFilter::new(
+    let build = |first| {
+        BarrierFilter::new(
             vec![
-                ClosedFormValue::new(&ds, moved, ClosedFormSettings::default()).unwrap(),
+                ClosedFormValue::new(&ds, first, ClosedFormSettings::default()).unwrap(),
                 ClosedFormValue::new(
                     &ds,
                     Translated::new(other, Vector2::zeros()).unwrap(),
@@ -386,7 +368,16 @@ fn a_moved_obstacle_gives_the_tick_of_a_filter_built_there() {
             ],
             BarrierSettings::default(),
         )
-        .unwrap();
+        .unwrap()
+    };
+    let mut filter = build(moving);
+    let mut compared = 0;
+    for _ in 0..40 {
+        let offset = Vector2::new(rng.random_range(-0.5..0.5), rng.random_range(-0.5..0.5));
+        let mut moved = moving;
+        moved.set_offset(offset).unwrap();
+        filter.values_mut()[0].set_safety(moved).unwrap();
+        let fresh = build(moved);
         for _ in 0..10 {
             let x = state(&mut rng);
             if moved.value(&x) <= 0.0 || other.value(&x) <= 0.0 {
