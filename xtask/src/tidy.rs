@@ -24,6 +24,17 @@ const ALLOWED: &[(&str, &[&str])] = &[
             "closed-loop",
         ],
     ),
+    // The I/O crate at the top of the graph: nothing depends on it, not even xtask.
+    (
+        "franka-bridge",
+        &[
+            "geometry",
+            "ds-models",
+            "reach-value",
+            "safety-qp",
+            "closed-loop",
+        ],
+    ),
     (
         "xtask",
         &[
