@@ -339,3 +339,67 @@ fn a_flush_period_beyond_100_ms_is_refused() {
     }
     std::fs::remove_dir_all(dir).unwrap();
 }
+
+/// Copies a log message by message through the mcap crate, letting `keep` drop messages, and
+/// `schema_name` rename schemas.
+fn rewrite(
+    from: &Path,
+    to: &Path,
+    mut keep: impl FnMut(&mcap::Message<'_>) -> bool,
+    schema_name: impl Fn(&str) -> String,
+) {
+    let bytes = std::fs::read(from).unwrap();
+    let mut out = mcap::WriteOptions::new()
+        .compression(None)
+        .create(std::io::BufWriter::new(std::fs::File::create(to).unwrap()))
+        .unwrap();
+    for message in mcap::MessageStream::new(&bytes).unwrap() {
+        let mut message = message.unwrap();
+        if !keep(&message) {
+            continue;
+        }
+        let mut channel = (*message.channel).clone();
+        if let Some(schema) = &channel.schema {
+            let mut renamed = (**schema).clone();
+            renamed.name = schema_name(&schema.name);
+            channel.schema = Some(std::sync::Arc::new(renamed));
+        }
+        message.channel = std::sync::Arc::new(channel);
+        out.write(&message).unwrap();
+    }
+    out.finish().unwrap();
+}
+
+#[test]
+fn a_tick_missing_a_channel_is_counted_and_a_foreign_schema_refused() {
+    let dir = folder("missing");
+    let path = dir.join("run.mcap");
+    let (ticks, _) = write_run(&path, 20, true, |_| {});
+    let holed = dir.join("holed.mcap");
+    let tick_5 = EPOCH_NS + u64::try_from(ticks[5].time.as_nanos()).unwrap();
+    rewrite(
+        &path,
+        &holed,
+        |m| !(m.channel.topic == "/safety" && m.log_time == tick_5),
+        |name| name.to_string(),
+    );
+    let read = read_log(&holed).unwrap();
+    assert_eq!(read.end, LogEnd::Complete);
+    assert_eq!(read.incomplete_ticks, 1);
+    let mut expected = ticks.clone();
+    expected.remove(5);
+    assert_eq!(read.ticks, expected);
+
+    let foreign = dir.join("foreign.mcap");
+    rewrite(
+        &path,
+        &foreign,
+        |_| true,
+        |name| name.replace("foxglove.PoseInFrame", "geometry_msgs/PoseStamped"),
+    );
+    assert!(matches!(
+        read_log(&foreign),
+        Err(LogError::WrongSchema { found: Some(f), .. }) if f == "geometry_msgs/PoseStamped"
+    ));
+    std::fs::remove_dir_all(dir).unwrap();
+}
