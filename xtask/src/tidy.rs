@@ -14,6 +14,7 @@ const ALLOWED: &[(&str, &[&str])] = &[
     ("closed-loop", &["geometry", "ds-models", "safety-qp"]),
     ("datasets", &[]),
     ("ds-learn", &["ds-models"]),
+    ("arm", &[]),
     (
         "liveness",
         &[
@@ -48,6 +49,7 @@ const PURE: &[(&str, &[&str])] = &[
     ("safety-qp", &[]),
     ("closed-loop", &[]),
     ("liveness", &[]),
+    ("arm", &[]),
     // Scoped threads for independent, deterministically combined candidate fits.
     ("ds-learn", &["std::thread"]),
 ];
