@@ -103,3 +103,18 @@ pub(crate) fn check_finite<'a>(
         Err(Error::NotFinite { what })
     }
 }
+
+/// Fails unless `value` is finite and positive.
+pub(crate) fn check_positive(what: &'static str, value: f64) -> Result<(), Error> {
+    if !value.is_finite() {
+        return Err(Error::NotFinite { what });
+    }
+    if value <= 0.0 {
+        return Err(Error::InvalidSetting {
+            what,
+            value,
+            range: "> 0",
+        });
+    }
+    Ok(())
+}

@@ -3,6 +3,12 @@
 //! and the simulated arm.
 #![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
 
+mod alloc;
+mod bad_input;
 mod bad_urdf;
+mod control_path;
 mod kinematics;
+mod resolve;
+mod shaper;
+mod sim;
 mod support;

@@ -1,0 +1,86 @@
+//! The 1 kHz command path from a target twist to a joint velocity command: twist shaper, damped
+//! least-squares resolution, joint shaper.
+
+use crate::chain::{JointVector, SerialChain};
+use crate::error::Error;
+use crate::limits::JointLimits;
+use crate::resolve::{Resolution, ResolutionSettings, Resolver};
+use crate::shaper::{JointCommand, JointShaper};
+use crate::twist::{Twist, TwistShaper, TwistShaperSettings};
+
+/// Settings of [`ArmShaper`].
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ArmShaperSettings {
+    /// The twist shaper's (its `period` is also the joint shaper's).
+    pub twist: TwistShaperSettings,
+    /// The resolution's.
+    pub resolution: ResolutionSettings,
+}
+
+/// One step of [`ArmShaper`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ShapedCommand {
+    /// The shaped twist that was resolved.
+    pub twist: Twist,
+    /// Its resolution into joint velocities.
+    pub resolution: Resolution,
+    /// The joint command, within every joint limit.
+    pub command: JointCommand,
+}
+
+/// Target twist to joint velocity command at 1 kHz: [`TwistShaper`] (jerk-limited twist), then
+/// [`Resolver`] (DLS with posture term) at the measured configuration, then [`JointShaper`]
+/// (joint limits hold at every step). Allocation-free per step.
+#[derive(Debug, Clone)]
+pub struct ArmShaper {
+    chain: SerialChain,
+    twist: TwistShaper,
+    resolver: Resolver,
+    joints: JointShaper,
+}
+
+impl ArmShaper {
+    /// A shaper at rest at `q0` for `chain` within `limits` (margins already applied).
+    pub fn new(
+        chain: SerialChain,
+        limits: &JointLimits,
+        settings: &ArmShaperSettings,
+        q0: &JointVector,
+    ) -> Result<Self, Error> {
+        Ok(Self {
+            twist: TwistShaper::new(settings.twist)?,
+            resolver: Resolver::new(settings.resolution, limits)?,
+            joints: JointShaper::new(limits, q0, settings.twist.period)?,
+            chain,
+        })
+    }
+
+    /// The chain.
+    pub fn chain(&self) -> &SerialChain {
+        &self.chain
+    }
+
+    /// The joint shaper (its commanded state).
+    pub fn joints(&self) -> &JointShaper {
+        &self.joints
+    }
+
+    /// The twist shaper.
+    pub fn twist(&self) -> &TwistShaper {
+        &self.twist
+    }
+
+    /// One step toward `target` (the latest filtered twist, held between its 100 Hz updates) at
+    /// the measured configuration `q`.
+    pub fn step(&mut self, target: &Twist, q: &JointVector) -> Result<ShapedCommand, Error> {
+        let kinematics = self.chain.kinematics(q)?;
+        let twist = self.twist.step(target)?;
+        let resolution = self.resolver.resolve(&kinematics.jacobian, q, &twist)?;
+        let command = self.joints.step(&resolution.joint_velocity)?;
+        Ok(ShapedCommand {
+            twist,
+            resolution,
+            command,
+        })
+    }
+}
