@@ -73,9 +73,24 @@ impl ArmShaper {
     /// One step toward `target` (the latest filtered twist, held between its 100 Hz updates) at
     /// the measured configuration `q`.
     pub fn step(&mut self, target: &Twist, q: &JointVector) -> Result<ShapedCommand, Error> {
+        self.step_with_posture(target, q, 1.0)
+    }
+
+    /// [`ArmShaper::step`] with the null-space posture term weighted by `posture_weight` in
+    /// [0, 1] ([`Resolver::resolve_with_posture`]): a caller that scales its target twist down
+    /// to stop (a watchdog's ramp) passes the same scale, so that at zero every joint comes to
+    /// rest rather than drifting toward the posture.
+    pub fn step_with_posture(
+        &mut self,
+        target: &Twist,
+        q: &JointVector,
+        posture_weight: f64,
+    ) -> Result<ShapedCommand, Error> {
         let kinematics = self.chain.kinematics(q)?;
         let twist = self.twist.step(target)?;
-        let resolution = self.resolver.resolve(&kinematics.jacobian, q, &twist)?;
+        let resolution =
+            self.resolver
+                .resolve_with_posture(&kinematics.jacobian, q, &twist, posture_weight)?;
         let command = self.joints.step(&resolution.joint_velocity)?;
         Ok(ShapedCommand {
             twist,

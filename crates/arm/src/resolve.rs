@@ -100,6 +100,26 @@ impl Resolver {
         q: &JointVector,
         twist: &Twist,
     ) -> Result<Resolution, Error> {
+        self.resolve_with_posture(jacobian, q, twist, 1.0)
+    }
+
+    /// [`Resolver::resolve`] with the posture term weighted by `posture_weight` in [0, 1]
+    /// (k_p replaced by `posture_weight` k_p): 0 resolves the twist alone, so a zero twist
+    /// gives zero joint velocities (a stop brings every joint to rest, not only the TCP).
+    pub fn resolve_with_posture(
+        &self,
+        jacobian: &Jacobian,
+        q: &JointVector,
+        twist: &Twist,
+        posture_weight: f64,
+    ) -> Result<Resolution, Error> {
+        if !(0.0..=1.0).contains(&posture_weight) {
+            return Err(Error::InvalidSetting {
+                what: "posture_weight",
+                value: posture_weight,
+                range: "[0, 1]",
+            });
+        }
         check_finite("Jacobian", jacobian.iter())?;
         check_finite("joint positions", q.iter())?;
         check_finite("twist", twist.linear.iter().chain(twist.angular.iter()))?;
@@ -130,9 +150,10 @@ impl Resolver {
             twist.angular.z,
         );
         let mut dq = pseudo * xi;
-        if s.posture_gain > 0.0 {
+        let gain = s.posture_gain * posture_weight;
+        if gain > 0.0 {
             let null = SMatrix::<f64, JOINTS, JOINTS>::identity() - pseudo * jacobian;
-            dq += null * ((s.posture - q) * s.posture_gain);
+            dq += null * ((s.posture - q) * gain);
         }
         let mut scale = 1.0_f64;
         for i in 0..JOINTS {

@@ -324,6 +324,16 @@ pub trait ObstacleSource {
     fn counters(&self) -> Counters;
 }
 
+impl<T: ObstacleSource + ?Sized> ObstacleSource for Box<T> {
+    fn poll(&mut self, now: Duration, accept: &mut dyn FnMut(&Received)) {
+        (**self).poll(now, accept);
+    }
+
+    fn counters(&self) -> Counters {
+        (**self).counters()
+    }
+}
+
 /// The last sequence number of each body, and the ordering rule on it: a sample is new when its
 /// sequence number is above the body's last.
 #[derive(Clone, Debug, Default)]

@@ -100,6 +100,54 @@ fn posture_term_moves_toward_the_posture_without_moving_the_tcp() {
 }
 
 #[test]
+fn a_posture_weight_scales_the_posture_term_and_zero_leaves_the_twist_alone() {
+    let chain = SerialChain::fr3();
+    let limits = JointLimits::fr3();
+    let resolver = Resolver::new(ResolutionSettings::default(), &limits).unwrap();
+    let without = Resolver::new(
+        ResolutionSettings {
+            posture_gain: 0.0,
+            ..ResolutionSettings::default()
+        },
+        &limits,
+    )
+    .unwrap();
+    let mut rng = rng(12);
+    for _ in 0..200 {
+        let q = random_q(&mut rng);
+        let j = chain.kinematics(&q).unwrap().jacobian;
+        let twist = random_twist(&mut rng, 0.05);
+        let none = resolver.resolve_with_posture(&j, &q, &twist, 0.0).unwrap();
+        let plain = without.resolve(&j, &q, &twist).unwrap();
+        assert!((none.joint_velocity - plain.joint_velocity).norm() < 1e-12);
+        // A zero twist with no posture term: every joint at rest.
+        let rest = resolver
+            .resolve_with_posture(&j, &q, &Twist::zero(), 0.0)
+            .unwrap();
+        assert_eq!(rest.joint_velocity, JointVector::zeros());
+        // Weight 1 is `resolve`; weight 1/2 is halfway in the posture term (unscaled cases).
+        let full = resolver.resolve_with_posture(&j, &q, &twist, 1.0).unwrap();
+        assert_eq!(full, resolver.resolve(&j, &q, &twist).unwrap());
+        let half = resolver.resolve_with_posture(&j, &q, &twist, 0.5).unwrap();
+        if full.scale == 1.0 && half.scale == 1.0 && none.scale == 1.0 {
+            let mid = (full.joint_velocity + none.joint_velocity) / 2.0;
+            assert!((half.joint_velocity - mid).norm() < 1e-9);
+        }
+    }
+    for bad in [-0.1, 1.5, f64::NAN] {
+        let j = chain
+            .kinematics(&JointVector::from(fr3::HOME))
+            .unwrap()
+            .jacobian;
+        let q = JointVector::from(fr3::HOME);
+        assert!(matches!(
+            resolver.resolve_with_posture(&j, &q, &Twist::zero(), bad),
+            Err(arm::Error::InvalidSetting { .. })
+        ));
+    }
+}
+
+#[test]
 fn damped_and_bounded_at_a_singularity() {
     let limits = JointLimits::fr3();
     let settings = ResolutionSettings {
