@@ -34,6 +34,7 @@ const ALLOWED: &[(&str, &[&str])] = &[
             "reach-value",
             "safety-qp",
             "closed-loop",
+            "arm",
         ],
     ),
     (
