@@ -5,6 +5,7 @@
 
 mod binary;
 mod closed_loop;
+mod franka_sim;
 mod log;
 mod stream;
 mod watchdog;
