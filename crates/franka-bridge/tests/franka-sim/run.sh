@@ -27,5 +27,10 @@ exec unshare "${userns[@]}" -n bash -c '
         if ! kill -0 $sim 2>/dev/null; then echo "franka-sim exited:"; tail -20 "$3/franka-sim.log"; exit 1; fi
         sleep 0.1
     done
-    "$2" --config "$4"
+    "$2" --config "$4" || {
+        rc=$?
+        echo "dsreach-franka exited with $rc; franka-sim log:"
+        tail -20 "$3/franka-sim.log"
+        exit $rc
+    }
 ' run "$server" "$binary" "$out" "$config"

@@ -19,10 +19,9 @@ fn the_fci_backend_moves_franka_sim_toward_the_goal_without_a_reflex() {
         );
         return;
     }
-    assert!(
-        cfg!(feature = "fci"),
-        "DSREACH_FRANKA_SIM=1 needs the fci feature: cargo test -p franka-bridge --features fci"
-    );
+    if !cfg!(feature = "fci") {
+        panic!("DSREACH_FRANKA_SIM=1 needs the fci feature: cargo test -p franka-bridge --features fci");
+    }
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/franka-sim");
     let out = std::env::temp_dir().join(format!("dsreach-franka-sim-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&out);
