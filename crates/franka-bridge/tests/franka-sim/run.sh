@@ -3,16 +3,22 @@
 # one private network namespace (franka-sim binds all interfaces; `unshare -n` keeps it off
 # every network but this namespace's loopback).
 #
-#   run.sh DSREACH_FRANKA_BINARY CONFIG OUT_DIR
+#   run.sh DSREACH_FRANKA_BINARY CONFIG OUT_DIR FR3_URDF
 #
-# Needs `run-franka-sim-server` on PATH (or FRANKA_SIM_SERVER=path), root or unprivileged user
-# namespaces (`unshare -rn`), and franka-sim's FR3 model: fetched from the MuJoCo Menagerie on
-# first use, or FR3_MJCF / FRANKA_HAND_MJCF pointing at a local Menagerie checkout.
+# Needs `run-franka-sim-server` on PATH (or FRANKA_SIM_SERVER=path), a Python with MuJoCo
+# (`python3` on PATH, or FRANKA_SIM_PYTHON=path: the franka-sim venv's), and root or
+# unprivileged user namespaces (`unshare -rn`). Offline: the FR3 model franka-sim loads is
+# written here from FR3_URDF by fr3_mjcf.py into OUT_DIR and passed as FR3_MJCF (franka-sim
+# would otherwise fetch the MuJoCo Menagerie from GitHub). No hand model is needed
+# (--no-gripper), so FRANKA_HAND_MJCF is not set.
 set -euo pipefail
 binary=$1
 config=$2
 out=$3
+urdf=$4
 server=${FRANKA_SIM_SERVER:-run-franka-sim-server}
+"${FRANKA_SIM_PYTHON:-python3}" "$(dirname "$0")/fr3_mjcf.py" "$urdf" "$out/fr3.xml"
+export FR3_MJCF=$out/fr3.xml
 userns=()
 if [ "$(id -u)" != 0 ]; then userns=(-r); fi
 exec unshare "${userns[@]}" -n bash -c '

@@ -1,6 +1,8 @@
 //! The opt-in tier: the `fci` backend against franka-sim (PyPI, MuJoCo) with motion limits
 //! enforced, started headless on 127.0.0.1 inside a private network namespace
-//! (`tests/franka-sim/run.sh`). Runs only with `DSREACH_FRANKA_SIM=1` and the `fci` feature:
+//! (`tests/franka-sim/run.sh`), on an FR3 model written offline from
+//! `$DSREACH_DATA_DIR/robots/fr3.urdf` by `tests/franka-sim/fr3_mjcf.py`. Runs only with
+//! `DSREACH_FRANKA_SIM=1` and the `fci` feature:
 //!
 //! ```text
 //! DSREACH_FRANKA_SIM=1 PATH=/path/to/venv/bin:$PATH \
@@ -8,7 +10,7 @@
 //! ```
 
 use franka_bridge::log::{read_log, LogEnd};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::Command;
 
 #[test]
@@ -21,6 +23,22 @@ fn the_fci_backend_moves_franka_sim_toward_the_goal_without_a_reflex() {
     }
     if !cfg!(feature = "fci") {
         panic!("DSREACH_FRANKA_SIM=1 needs the fci feature: cargo test -p franka-bridge --features fci");
+    }
+    let data = std::env::var_os("DSREACH_DATA_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data"));
+    let urdf = data.join("robots/fr3.urdf");
+    if !urdf.is_file() {
+        assert!(
+            std::env::var("DSREACH_REQUIRE_DATA").as_deref() != Ok("1"),
+            "DSREACH_REQUIRE_DATA=1 but {} is missing",
+            urdf.display()
+        );
+        eprintln!(
+            "franka-sim tier skipped: {} not found (set DSREACH_DATA_DIR)",
+            urdf.display()
+        );
+        return;
     }
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/franka-sim");
     let out = std::env::temp_dir().join(format!("dsreach-franka-sim-{}", std::process::id()));
@@ -40,6 +58,7 @@ fn the_fci_backend_moves_franka_sim_toward_the_goal_without_a_reflex() {
             env!("CARGO_BIN_EXE_dsreach-franka"),
             config.to_str().unwrap(),
             out.to_str().unwrap(),
+            urdf.to_str().unwrap(),
         ])
         .output()
         .unwrap();
