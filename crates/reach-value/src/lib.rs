@@ -105,7 +105,8 @@ pub enum MinimiserKind {
     /// The minimum search could not certify part of the window within its limits (depth or
     /// probe budget; docs/math.md, "Minimum search"): V is a certified *lower bound* of the
     /// rollout minimum there, not an attained value, so it errs on the unsafe side. The gradient
-    /// and time are those of the best minimiser located.
+    /// and time are those of the best minimiser located; where none was located (the only
+    /// bracket left at the depth limit), the gradient is zero and the time 0.
     Bound,
 }
 

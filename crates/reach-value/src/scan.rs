@@ -104,6 +104,28 @@ impl<const N: usize> Tracker<N> {
         cap: f64,
         search: &Search,
     ) -> Result<(ValueSample<N>, SVector<f64, N>), Error> {
+        if self.best.is_none() && search.floor < cap {
+            // No minimiser was located (a bracket left at the depth limit), but an interval was
+            // left uncertified: its lower bound is the value, with no gradient to give (errs on
+            // the unsafe side; before, this read as an internal error).
+            if !search.floor.is_finite() {
+                return Err(Error::NotFinite {
+                    what: "lower bound of h over an interval the search could not certify",
+                });
+            }
+            let sample = ValueSample {
+                value: search.floor,
+                gradient: SVector::zeros(),
+                minimiser: Minimiser {
+                    time: 0.0,
+                    kind: MinimiserKind::Bound,
+                    tie: false,
+                    head_on: false,
+                },
+                horizon: horizon.time,
+            };
+            return Ok((sample, SVector::zeros()));
+        }
         let (mut sample, slope) = self.attained(horizon, cap)?;
         if search.floor < sample.value - search.tolerance {
             if !search.floor.is_finite() {

@@ -593,3 +593,53 @@ fn the_cap_and_bad_velocities_are_refused() {
     use reach_value::ValueInputs;
     assert_eq!(moving.safety(), &ball);
 }
+
+/// Regression (the liveness benchmark's moving family, seed 12, scene 62): a box translating
+/// across a fast spiral, where the search left one bracket uncertified at its depth limit and
+/// located no minimiser at all. It reported an internal error (`NoMinimiser`) instead of the
+/// bound it had: V must be that lower bound (`MinimiserKind::Bound`), below the fine reference.
+#[test]
+fn a_search_that_locates_no_minimiser_reports_its_bound() {
+    let ds = SpiralDs::new(SpiralSettings {
+        decay_rate: 0.744241217062962,
+        angular_rate: 2.269328772447949,
+        attractor: Vector2::zeros(),
+    })
+    .unwrap();
+    let angle: f64 = 0.07145998902223923;
+    let rotation = Matrix2::new(angle.cos(), -angle.sin(), angle.sin(), angle.cos());
+    let cuboid = geometry::Cuboid::new(
+        Vector2::new(0.015800212696271757, -1.5513279618540419),
+        Vector2::new(0.31695336003316105, 0.1793547010240736),
+        rotation,
+    )
+    .unwrap();
+    let velocity = Vector2::new(-0.040183729757163306, 0.8486068149134096);
+    let settings = ClosedFormSettings {
+        horizon: reach_value::Horizon {
+            rule: reach_value::HorizonRule::LyapunovLevel,
+            eta: 0.01,
+        },
+        ..uncapped_closed_form()
+    };
+    let value = MovingObstacle::new(
+        ClosedFormValue::new(&ds, cuboid, settings).unwrap(),
+        velocity,
+    )
+    .unwrap();
+    let x = Vector2::new(0.25680774637710013, 2.020179527494431);
+    let sample = value.evaluate(&x).unwrap();
+    let steps = 200_000;
+    let reference = (0..=steps)
+        .map(|k| {
+            let t = sample.horizon * k as f64 / steps as f64;
+            cuboid.value(&(ds.flow(&x, t) - velocity * t))
+        })
+        .fold(f64::INFINITY, f64::min);
+    assert!(
+        sample.value <= reference + AGREEMENT,
+        "V = {} above the reference {reference}: false safe",
+        sample.value
+    );
+    assert!(sample.value < 0.0 && reference < 0.0);
+}
