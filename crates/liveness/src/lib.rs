@@ -71,8 +71,8 @@ mod values;
 pub use error::Error;
 pub use obstacle::{BoxObstacle, Obstacle};
 pub use run::{
-    Benchmark, Case, Counts, End, FamilyReport, Intervention, Method, RunSummary, StartRecord,
-    Tally, TimeRatio, DEFAULT_METHOD, ESCAPE_RADIUS, MAX_CASES,
+    barrier_settings, Benchmark, Case, Counts, End, FamilyReport, Intervention, Method, RunSummary,
+    StartRecord, Tally, TimeRatio, DEFAULT_METHOD, ESCAPE_RADIUS, MAX_CASES,
 };
 pub use scene::{
     Domain, Family, FamilySettings, Models, Motion, MotionKind, Placement, Scene, SceneDs,

@@ -11,9 +11,9 @@ use ds_models::DynamicalSystem;
 use geometry::Union;
 use nalgebra::{SVector, Vector2};
 use safety_qp::{
-    BarrierFilter, BarrierSettings, CbfOnH, CbfOnHSettings, CbfOnV, CbfOnVSettings, FilterOutcome,
-    FilterStatus, InfeasiblePolicy, ModulationFilter, ModulationSettings, Nominal, SafetyFilter,
-    StackedFilter, StackedSettings, TailEffect,
+    BarrierFilter, BarrierSettings, CbfOnH, CbfOnHSettings, CbfOnV, CbfOnVSettings, Escape,
+    FilterOutcome, FilterStatus, InfeasiblePolicy, ModulationFilter, ModulationSettings, Nominal,
+    Recovery, SafetyFilter, StackedFilter, StackedSettings, TailEffect,
 };
 use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
 
@@ -248,10 +248,7 @@ where
             }
             SceneFilter::Barrier(Box::new(BarrierFilter::new(
                 values,
-                BarrierSettings {
-                    safety_margin: BarrierSettings::default().safety_margin * settings.length,
-                    ..BarrierSettings::default()
-                },
+                barrier_settings(settings.length),
             )?))
         }
         Some(Method::Stacked) => SceneFilter::Stacked(StackedFilter::new(
@@ -288,6 +285,24 @@ where
             },
         )?),
     })
+}
+
+/// The default filter's settings at length unit L: `BarrierSettings::default()` with the recovery
+/// margin, the escape's boundary clearance and its speed limit scaled to the scene (0.01 L,
+/// 0.02 L and 1 L/s).
+pub fn barrier_settings(length: f64) -> BarrierSettings {
+    let escape = match BarrierSettings::default().recovery {
+        Recovery::Escape(e) => e,
+        _ => Escape::default(),
+    };
+    BarrierSettings {
+        safety_margin: BarrierSettings::default().safety_margin * length,
+        recovery: Recovery::Escape(Escape {
+            clearance: escape.clearance * length,
+            max_speed: escape.max_speed * length,
+        }),
+        ..BarrierSettings::default()
+    }
 }
 
 /// How a run ended.

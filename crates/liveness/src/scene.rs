@@ -392,7 +392,8 @@ impl Scene<'_> {
     /// where it comes to rest too, so that no two obstacles touch: the condition under which the
     /// geometric baselines' guarantees hold (CBF-on-h on the union needs a smooth h, modulation's
     /// product of Gamma weights separate obstacles), and outside which obstacles can form a
-    /// concave union whose corner traps any local filter (docs/liveness.md).
+    /// concave union whose corner traps a local filter (the default filter's escape follows the
+    /// boundary out of it: docs/math.md, "Escape from V < 0").
     pub fn obstacles_apart(&self) -> bool {
         let apart = |o: &[Obstacle]| {
             (0..o.len()).all(|i| {

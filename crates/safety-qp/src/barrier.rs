@@ -40,6 +40,14 @@ pub struct LyapunovSlack {
 /// How [`BarrierFilter`] leaves {V < 0} (docs/math.md, "Recovery from V < 0").
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Recovery {
+    /// The default. While some obstacle is in recovery the V rows are set aside and the state is
+    /// steered to the attractor x*, near which the nominal future is safe, at the nominal speed
+    /// ||f(x)|| under the h row of every obstacle: straight towards x* while that makes progress,
+    /// along the boundary of the obstacles with a fixed turning direction while it is blocked,
+    /// leaving the boundary once closer to x* than where it was met (a Bug2-like escape, docs/math.md
+    /// "Escape from V < 0"). It cannot stall at a local maximum of V, where the V-row recoveries
+    /// below can; recovery ends, and the nominal flow resumes, at V_i >= margin for every obstacle.
+    Escape(Escape),
     /// The rows of the paper as they are: the V row of every obstacle at every tick. Where two
     /// local minima of h along the rollout swap (a kink of V inside {V < 0}, e.g. this pass and
     /// the next turn of a spiral), grad V flips and the state can chatter in place.
@@ -55,9 +63,35 @@ pub enum Recovery {
 
 impl Default for Recovery {
     fn default() -> Self {
-        Recovery::Imminent { within: 1.0 }
+        Recovery::Escape(Escape::default())
     }
 }
+
+/// Settings of [`Recovery::Escape`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Escape {
+    /// The clearance h (length unit) at which the boundary is followed: finite and larger than the
+    /// filter's `safety_margin` (the h rows hold h_i >= margin). Default 0.02.
+    pub clearance: f64,
+    /// The escape's speed: the nominal speed ||f(x)||, at most this (length unit / s, finite and
+    /// positive). A command held between ticks (a sampled-data loop) moves straight while the
+    /// boundary curves: the cut is about s^2 kappa dt^2 / 2 for speed s, curvature kappa and
+    /// period dt, so a fast escape along a sharp boundary would cut into it. Default 1.
+    pub max_speed: f64,
+}
+
+impl Default for Escape {
+    fn default() -> Self {
+        Escape {
+            clearance: 0.02,
+            max_speed: 1.0,
+        }
+    }
+}
+
+/// An escape tick towards x* counts as blocked, and the boundary is followed from there, when an
+/// h row is active and the velocity's progress towards x* is below this fraction of the speed.
+const BLOCKED_PROGRESS: f64 = 0.5;
 
 /// Settings of [`BarrierFilter`]; `Default` is the project's default filter.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -99,12 +133,28 @@ impl Default for BarrierSettings {
 
 /// What the filter remembers between ticks.
 struct Memory<const N: usize> {
-    /// Bit i: obstacle i is in recovery (entered at V_i < 0, left at V_i >= margin).
+    /// Bit i: obstacle i is in recovery (entered at V_i < 0, or below margin / 2 once it has
+    /// recovered; left at V_i >= margin).
     recovering: u32,
+    /// Bit i: obstacle i has left recovery since the last reset.
+    recovered: u32,
     /// Clarabel, set up once, for ticks whose active rows exceed the exact solver's [`MAX_ROWS`].
     clarabel: Option<ClarabelQp<N>>,
     /// The rows of a Clarabel solve (padded with rows that always hold).
     padded: Vec<Constraint<N>>,
+    /// [`Recovery::Escape`]: the boundary being followed (`None`: heading for x*).
+    follow: Option<Follow<N>>,
+}
+
+/// A boundary followed by [`Recovery::Escape`].
+#[derive(Clone, Copy)]
+struct Follow<const N: usize> {
+    /// ||x - x*|| where the boundary was met (length unit).
+    hit: f64,
+    /// The turning direction: in 2-D the sign of the rotation (+90 degrees) of the normal that
+    /// gives the tangent; in N-D the last tangent, projected onto the next tangent plane.
+    turn: f64,
+    tangent: SVector<f64, N>,
 }
 
 /// The project's default safety filter over k obstacles (Sec. "Saddle point removal", extended):
@@ -120,7 +170,9 @@ struct Memory<const N: usize> {
 /// k obstacles). Guarantees (docs/math.md, "One filter
 /// over k obstacles"): a state whose nominal future is safe for every obstacle passes through
 /// unchanged (u = 0, `Passthrough`); from V_i >= 0 the V row keeps V_i >= 0, hence h_i >= 0; from
-/// V_i < 0 outside the obstacle the h row keeps h_i >= 0. The QP is solved exactly while at most
+/// V_i < 0 outside the obstacle the h row keeps h_i >= 0, and the default recovery
+/// ([`Recovery::Escape`]) sets the V rows aside and steers to x* under the h rows, following the
+/// obstacles' boundary where blocked, until every V_i >= margin. The QP is solved exactly while at most
 /// [`MAX_ROWS`] rows are active (active-set growth from the violated rows: the minimiser over a
 /// subset of the rows that satisfies every row is the minimiser), by Clarabel (set up once, held
 /// by the filter) beyond. Obstacles can be moved between ticks through [`BarrierFilter::values_mut`].
@@ -154,8 +206,20 @@ where
                 value: settings.safety_margin,
             });
         }
-        if let Recovery::Imminent { within } = settings.recovery {
-            check_gain("recovery look-ahead", within)?;
+        match settings.recovery {
+            Recovery::Imminent { within } => check_gain("recovery look-ahead", within)?,
+            Recovery::Escape(Escape {
+                clearance,
+                max_speed,
+            }) => {
+                check_gain("escape speed", max_speed)?;
+                check_gain("escape clearance", clearance)?;
+                check_gain(
+                    "escape clearance minus safety margin",
+                    clearance - settings.safety_margin,
+                )?;
+            }
+            Recovery::Plain => {}
         }
         if let Some(l) = settings.lyapunov {
             check_gain("Lyapunov gain alpha_VL", l.gain)?;
@@ -180,8 +244,10 @@ where
             settings,
             memory: Mutex::new(Memory {
                 recovering: 0,
+                recovered: 0,
                 clarabel,
                 padded: Vec::with_capacity(rows),
+                follow: None,
             }),
         })
     }
@@ -207,7 +273,10 @@ impl<V, const N: usize> BarrierFilter<V, N> {
 
     /// Forgets which obstacles are in recovery: call before a new run from another state.
     pub fn reset(&self) {
-        self.memory_lock().recovering = 0;
+        let mut memory = self.memory_lock();
+        memory.recovering = 0;
+        memory.recovered = 0;
+        memory.follow = None;
     }
 
     fn memory_lock(&self) -> std::sync::MutexGuard<'_, Memory<N>> {
@@ -348,13 +417,34 @@ where
 
         let mut memory = self.memory_lock();
         for (i, t) in terms.iter().enumerate() {
-            if t.value < 0.0 {
-                memory.recovering |= 1 << i;
+            let bit = 1 << i;
+            // Once recovered, an obstacle is taken up again below margin / 2: the nominal flow
+            // keeps V_i >= margin from there, so only a command that leaves the flow (held between
+            // the ticks of a sampled-data loop, a moved obstacle) brings V_i down, and recovery
+            // then starts before the future grazes the obstacle (docs/math.md, "Recovery from
+            // V < 0").
+            let entry = if memory.recovered & bit != 0 {
+                s.safety_margin / 2.0
+            } else {
+                0.0
+            };
+            if t.value < entry {
+                memory.recovering |= bit;
             } else if t.value >= s.safety_margin {
-                memory.recovering &= !(1 << i);
+                if memory.recovering & bit != 0 {
+                    memory.recovered |= bit;
+                }
+                memory.recovering &= !bit;
             }
         }
         let recovering = memory.recovering;
+        if let Recovery::Escape(escape) = s.recovery {
+            if recovering != 0 {
+                let solved = escape_tick(&mut memory, terms, x, &f, ds.attractor(), s, escape)?;
+                return outcome(f, solved, Some(value), safety);
+            }
+            memory.follow = None;
+        }
         // The fallback's priority list: the h row of every obstacle (those in recovery on
         // h - margin), then the QP's V rows, then the Lyapunov rows. The QP's own rows are the
         // same list without the h rows of obstacles not in recovery.
@@ -621,4 +711,177 @@ fn solve_clarabel<const N: usize>(
         },
     );
     qp.solve(padded)
+}
+
+/// x / ||x||, or `None` for a zero (or non-finite) vector.
+fn unit<const N: usize>(x: &SVector<f64, N>) -> Option<SVector<f64, N>> {
+    let norm = x.norm();
+    (norm > 0.0 && norm.is_finite()).then(|| x / norm)
+}
+
+/// The tangent of the boundary with unit normal `n` that `follow` turns along: in 2-D, n rotated
+/// by +90 degrees times the turning sign (the obstacle stays on the same side at every corner);
+/// in N-D, the last tangent projected onto the tangent plane of n.
+fn follow_tangent<const N: usize>(
+    n: &SVector<f64, N>,
+    follow: &Follow<N>,
+) -> Option<SVector<f64, N>> {
+    if N == 2 {
+        let mut t = SVector::zeros();
+        t[0] = -n[1] * follow.turn;
+        t[1] = n[0] * follow.turn;
+        Some(t)
+    } else {
+        unit(&(follow.tangent - n * n.dot(&follow.tangent)))
+    }
+}
+
+/// One tick of [`Recovery::Escape`] (docs/math.md, "Escape from V < 0"): a target velocity at the
+/// nominal speed (towards x*, or along the boundary being followed), made safe by the h rows.
+/// Returns the correction u = v - f, the slack (0) and the status.
+fn escape_tick<const N: usize>(
+    memory: &mut Memory<N>,
+    terms: &[Term<N>],
+    x: &SVector<f64, N>,
+    f: &SVector<f64, N>,
+    attractor: &SVector<f64, N>,
+    s: &BarrierSettings,
+    escape: Escape,
+) -> Result<(SVector<f64, N>, f64, FilterStatus), Error> {
+    let offset = x - attractor;
+    let distance = offset.norm();
+    let speed = f.norm().min(escape.max_speed);
+    let Some(away) = unit(&offset).filter(|_| speed > 0.0) else {
+        // At x* (f = 0): nothing to steer, the h rows still hold.
+        let (v, _, status) = escape_solve(memory, terms, s, &SVector::zeros())?;
+        return Ok((v - f, 0.0, status));
+    };
+    let goal = -away * speed;
+    let nearest = (0..terms.len())
+        .min_by(|&a, &b| terms[a].safety.total_cmp(&terms[b].safety))
+        .unwrap_or(0);
+    let normal = unit(&terms[nearest].safety_gradient);
+    // Leave the boundary once closer to x* than where it was met (by the margin) with x*
+    // not behind the nearest obstacle.
+    if let (Some(follow), Some(n)) = (memory.follow, normal) {
+        if distance < follow.hit - s.safety_margin && -away.dot(&n) >= 0.0 {
+            memory.follow = None;
+        }
+    }
+    if memory.follow.is_none() {
+        let (v, active, status) = escape_solve(memory, terms, s, &goal)?;
+        let blocked = active && -away.dot(&v) < BLOCKED_PROGRESS * speed;
+        let Some(n) = normal.filter(|_| blocked) else {
+            return Ok((v - f, 0.0, status));
+        };
+        // Blocked: follow the boundary, turning the way the projected goal velocity slides
+        // (+90 degrees in 2-D when it is exactly head-on).
+        let slide = goal - n * n.dot(&goal);
+        let mut follow = Follow {
+            hit: distance,
+            turn: 1.0,
+            tangent: slide,
+        };
+        if N == 2 {
+            let left = follow_tangent(&n, &follow).unwrap_or(slide);
+            follow.turn = if left.dot(&slide) < 0.0 { -1.0 } else { 1.0 };
+        } else if unit(&slide).is_none() {
+            // Head-on in N-D: any tangent, the least aligned axis projected.
+            let axis = (0..N)
+                .min_by(|&a, &b| n[a].abs().total_cmp(&n[b].abs()))
+                .unwrap_or(0);
+            let mut e = SVector::zeros();
+            e[axis] = 1.0;
+            follow.tangent = e;
+        }
+        memory.follow = Some(follow);
+    }
+    let Some(follow) = memory.follow else {
+        unreachable!("set above")
+    };
+    // Of the obstacles within the clearance of the nearest, follow the one whose tangent leads
+    // away from the others: out of a concave corner where two obstacles meet.
+    let band = terms[nearest].safety + escape.clearance;
+    let mut best: Option<(f64, SVector<f64, N>, SVector<f64, N>, f64)> = None;
+    for (i, t) in terms.iter().enumerate().filter(|(_, t)| t.safety <= band) {
+        let Some(n) = unit(&t.safety_gradient) else {
+            continue;
+        };
+        let Some(tangent) = follow_tangent(&n, &follow) else {
+            continue;
+        };
+        let score = terms
+            .iter()
+            .enumerate()
+            .filter(|&(j, o)| j != i && o.safety <= band)
+            .filter_map(|(_, o)| unit(&o.safety_gradient))
+            .fold(f64::INFINITY, |m, other| m.min(tangent.dot(&other)));
+        if best.is_none_or(|b| score > b.0) {
+            best = Some((score, tangent, n, t.safety));
+        }
+    }
+    let Some((_, tangent, n, h)) = best else {
+        let (v, _, status) = escape_solve(memory, terms, s, &goal)?;
+        return Ok((v - f, 0.0, status));
+    };
+    if let Some(follow) = memory.follow.as_mut() {
+        follow.tangent = tangent;
+    }
+    // Along the boundary at the nominal speed, pulled to the clearance along the normal.
+    let pull = (s.safety_gain * (escape.clearance - h)).clamp(-speed, speed);
+    let target = tangent * speed + n * pull;
+    let (v, _, status) = escape_solve(memory, terms, s, &target)?;
+    Ok((v - f, 0.0, status))
+}
+
+/// The velocity nearest `target` under the h row of every obstacle (on h_i - margin, with dh_i/dt
+/// of a moving obstacle): whether a row is active, and the status (`Corrected`, or the
+/// `Priority` fallback that drops the farthest obstacles' rows when they cannot all hold).
+fn escape_solve<const N: usize>(
+    memory: &mut Memory<N>,
+    terms: &[Term<N>],
+    s: &BarrierSettings,
+    target: &SVector<f64, N>,
+) -> Result<(SVector<f64, N>, bool, FilterStatus), Error> {
+    let mut order = [0usize; MAX_OBSTACLES];
+    for (i, slot) in order.iter_mut().enumerate().take(terms.len()) {
+        *slot = i;
+    }
+    let order = &mut order[..terms.len()];
+    order.sort_unstable_by(|&a, &b| terms[a].safety.total_cmp(&terms[b].safety));
+    let mut rows = Rows::new();
+    for &i in order.iter() {
+        let t = &terms[i];
+        rows.push(timed_row(
+            t.safety - s.safety_margin,
+            t.safety_gradient,
+            t.safety_rate,
+            s.safety_gain,
+            target,
+        ));
+    }
+    if !rows.as_slice().iter().all(Constraint::is_finite) {
+        return Err(Error::NotFinite {
+            what: "an escape h row (a gain times h, or a rate, overflows)",
+        });
+    }
+    for kept in (1..=rows.len).rev() {
+        if let Some(solution) = solve_all(memory, &rows.as_slice()[..kept], None)? {
+            let status = if kept == rows.len {
+                FilterStatus::Corrected
+            } else {
+                FilterStatus::Infeasible {
+                    fallback: Fallback::Priority { kept },
+                }
+            };
+            return Ok((target + solution.correction, solution.active > 0, status));
+        }
+    }
+    Ok((
+        SVector::zeros(),
+        true,
+        FilterStatus::Infeasible {
+            fallback: Fallback::Priority { kept: 0 },
+        },
+    ))
 }

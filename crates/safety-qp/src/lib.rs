@@ -52,7 +52,7 @@ mod last_layer;
 mod modulation;
 mod qp;
 
-pub use barrier::{BarrierFilter, BarrierSettings, LyapunovSlack, Recovery, MAX_OBSTACLES};
+pub use barrier::{BarrierFilter, BarrierSettings, Escape, LyapunovSlack, Recovery, MAX_OBSTACLES};
 pub use clarabel_qp::{ClarabelQp, MAX_CLARABEL_ROWS};
 pub use error::Error;
 pub use filters::{

@@ -55,9 +55,9 @@ fn run(family: Family, runs: usize) -> (Benchmark<'static>, FamilyReport) {
 ///   are static and the loop is RK4 with the filter at every stage, never corrects a run whose
 ///   nominal future is safe (the paper's property is the continuous-time one; a held command
 ///   leaves the nominal flow between ticks);
-/// - the default filter brings at least 99% of the starts with V(x0) < 0 to the goal in the
-///   scenes whose obstacles are apart (touching obstacles can form a concave corner that traps
-///   any local filter; those runs are reported).
+/// - the default filter brings at least 99% of the starts with V(x0) < 0 to the goal, in every
+///   scene (touching obstacles included: the escape follows the boundary out of a concave corner,
+///   docs/math.md "Escape from V < 0").
 fn assert_targets(bench: &Benchmark<'_>, report: &FamilyReport, continuous_static: bool) {
     let family = report.family;
     let mut failures = Vec::new();
@@ -108,15 +108,15 @@ fn assert_targets(bench: &Benchmark<'_>, report: &FamilyReport, continuous_stati
             ));
         }
     }
-    // Where obstacles touch they can form a concave union, and its corner is an equilibrium of
-    // the QP (f pressing into two rows at once) that no local filter escapes: the liveness target
-    // is asserted where the obstacles are apart, and the rest reported (docs/liveness.md).
-    let apart = &d.apart_unsafe_start;
-    if 100 * apart.reached < 99 * apart.runs {
+    let unsafe_start = &d.unsafe_start;
+    if 100 * unsafe_start.reached < 99 * unsafe_start.runs {
         failures.push(format!(
-            "default: {} of {} starts with V(x0) < 0 in scenes whose obstacles are apart reached \
-             the goal (target 99%; all scenes: {} of {})",
-            apart.reached, apart.runs, d.unsafe_start.reached, d.unsafe_start.runs
+            "default: {} of {} starts with V(x0) < 0 reached the goal (target 99%; in scenes \
+             whose obstacles are apart: {} of {})",
+            unsafe_start.reached,
+            unsafe_start.runs,
+            d.apart_unsafe_start.reached,
+            d.apart_unsafe_start.runs
         ));
     }
     let details: Vec<String> = report.tallies.iter().map(|t| describe(family, t)).collect();

@@ -40,6 +40,15 @@ fn state(rng: &mut SmallRng) -> Vector2<f64> {
     Vector2::new(rng.random_range(-3.0..3.0), rng.random_range(-3.0..3.0))
 }
 
+/// The V-row recovery (`Recovery::Imminent`), whose every tick is the QP over the documented
+/// rows; the default escape's recovery ticks are checked in `escape.rs`.
+pub(crate) fn v_rows() -> BarrierSettings {
+    BarrierSettings {
+        recovery: Recovery::Imminent { within: 1.0 },
+        ..BarrierSettings::default()
+    }
+}
+
 #[test]
 fn a_state_whose_future_is_safe_for_every_obstacle_passes_through_unchanged() {
     let mut rng = SmallRng::seed_from_u64(120);
@@ -281,7 +290,7 @@ fn compare_with_clarabel<D: ds_models::Flow<2>>(
 fn each_tick_is_the_qp_over_its_rows_on_the_exact_and_the_clarabel_path() {
     let mut rng = SmallRng::seed_from_u64(122);
     let mut counts = Compared::default();
-    for recovery in [Recovery::default(), Recovery::Plain] {
+    for recovery in [v_rows().recovery, Recovery::Plain] {
         let settings = BarrierSettings {
             recovery,
             ..BarrierSettings::default()
@@ -366,7 +375,7 @@ fn a_moved_obstacle_gives_the_tick_of_a_filter_built_there() {
                 )
                 .unwrap(),
             ],
-            BarrierSettings::default(),
+            v_rows(),
         )
         .unwrap()
     };
@@ -383,7 +392,9 @@ fn a_moved_obstacle_gives_the_tick_of_a_filter_built_there() {
             if moved.value(&x) <= 0.0 || other.value(&x) <= 0.0 {
                 continue;
             }
+            // Both from a clean memory (which obstacles are in recovery, or have been).
             filter.reset();
+            fresh.reset();
             assert_eq!(filter.filter(&x).unwrap(), fresh.filter(&x).unwrap());
             compared += 1;
         }
@@ -500,7 +511,7 @@ fn bad_settings_and_mismatched_models_are_typed_errors() {
         vec![&big],
         BarrierSettings {
             value_gain: f64::MAX,
-            ..d
+            ..v_rows()
         },
     )
     .unwrap();
@@ -526,11 +537,7 @@ fn in_three_dimensions_every_row_holds_after_the_tick() {
         .iter()
         .map(|b| ClosedFormValue::new(&ds, *b, ClosedFormSettings::default()).unwrap())
         .collect();
-    let filter = BarrierFilter::new(
-        values.iter().collect::<Vec<_>>(),
-        BarrierSettings::default(),
-    )
-    .unwrap();
+    let filter = BarrierFilter::new(values.iter().collect::<Vec<_>>(), v_rows()).unwrap();
     let mut rng = SmallRng::seed_from_u64(124);
     let mut corrected = 0;
     for _ in 0..400 {
@@ -590,7 +597,7 @@ fn a_moving_obstacle_adds_its_rates_to_the_rows() {
     let velocity = Vector2::new(-0.4, 0.3);
     let moving = MovingObstacle::new(value.clone(), velocity).unwrap();
     assert_eq!(moving.obstacle_velocity(), velocity);
-    let settings = BarrierSettings::default();
+    let settings = v_rows();
     let static_filter = BarrierFilter::new(vec![&value], settings).unwrap();
     let still_filter = BarrierFilter::new(vec![&still], settings).unwrap();
     let moving_filter = BarrierFilter::new(vec![&moving], settings).unwrap();

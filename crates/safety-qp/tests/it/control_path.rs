@@ -232,6 +232,14 @@ fn every_value_function_and_filter_tick_allocates_nothing() {
             "{name}"
         );
     }
+    // The barrier filters' ticks above include recovery ticks (the default escape: V < 0) and
+    // passthrough ones.
+    barrier3.reset();
+    let values: Vec<f64> = xs
+        .iter()
+        .map(|x| barrier3.filter(x).unwrap().value.unwrap())
+        .collect();
+    assert!(values.iter().any(|v| *v < 0.0) && values.iter().any(|v| *v >= 0.0));
     let node_ball = Ball::new(Vector2::new(0.009, -0.0195), 0.0025).unwrap();
     let last_layer = LastLayerFilter::new(
         &node,

@@ -7,6 +7,7 @@ mod alloc;
 mod barrier;
 mod clarabel;
 mod control_path;
+mod escape;
 mod filters;
 mod last_layer;
 mod modulation;
