@@ -6,24 +6,34 @@ use ds_models::{all_finite, DynamicalSystem};
 use geometry::{ModulationGeometry, SafetyFunction};
 use nalgebra::{SMatrix, SVector};
 
-/// What modulation does while the flow moves away from an obstacle.
+/// What modulation does while the flow moves away from an obstacle (f . n >= 0 or > 0 with n
+/// the obstacle's outward normal at x; docs/math.md, "Modulation").
 ///
-/// The names follow the reference library's `tail_effect` flag: [`TailEffect::Present`] is
-/// `tail_effect=True` (modulate everywhere), [`TailEffect::Removed`] is `tail_effect=False`, the
-/// "tail-effect rule" of docs/math.md ("Modulation"): where f . n > 0 the radial eigenvalue is 1 (the tangential
-/// stretch stays).
+/// [`TailEffect::Present`] and [`TailEffect::Removed`] follow the reference library's
+/// `tail_effect` flag (`True` and `False`, checked against its points in `fixtures/peers`);
+/// [`TailEffect::Unmodulated`] is the paper's sentence (Sec. "Minimum intervention versus local
+/// safeguards": modulation "deflects whenever the flow points toward the obstacle").
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum TailEffect {
-    /// Modulate also behind the obstacle (the flow is compressed radially while moving away).
+    /// The full M = E D E^-1 everywhere, also behind the obstacle: the flow is compressed
+    /// radially and stretched tangentially while moving away (`tail_effect=True`). The
+    /// correction is nonzero at every state outside the reference point.
     Present,
-    /// No radial compression while moving away from the obstacle.
+    /// Where f . n > 0 the radial eigenvalue is 1 (no radial compression while moving away) but
+    /// the tangential stretch 1 + w/Gamma stays (`tail_effect=False`, the library's
+    /// "tail-effect rule"): the correction is still nonzero wherever f has a tangential
+    /// component.
     Removed,
+    /// Where f . n >= 0 the obstacle's factor is M = I: no modulation at all while the flow
+    /// points away from the obstacle, the full M where it points towards it (f . n < 0). With
+    /// one obstacle the correction is exactly zero while moving away. The variant of Table I.
+    Unmodulated,
 }
 
 /// Settings of [`ModulationFilter`].
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct ModulationSettings {
-    /// Behaviour behind the obstacle.
+    /// Each obstacle's factor while the flow moves away from it (see [`TailEffect`]).
     pub tail_effect: TailEffect,
 }
 
@@ -32,7 +42,8 @@ pub struct ModulationSettings {
 /// E = [r, e_1, ..., e_{N-1}] with r the reference direction (towards the reference point) and e
 /// an orthonormal basis of the tangent space of the normal n (in 2-D, e = n rotated +90 degrees);
 /// D = diag(1 - w/Gamma, 1 + w/Gamma, ...) with Gamma clamped at 1 inside the obstacle (so the
-/// radial eigenvalue is 0 there and there is no push-out).
+/// radial eigenvalue is 0 there and there is no push-out). While the flow moves away from an
+/// obstacle its factor is changed as [`ModulationSettings::tail_effect`] says.
 ///
 /// Several obstacles are combined as Khansari-Zadeh and Billard (2012) do: M = M_1 M_2 ... M_K with
 /// weights w_k = prod_{i != k} (Gamma_i - 1) / ((Gamma_k - 1) + (Gamma_i - 1)) (w = 1 for one
@@ -93,7 +104,8 @@ impl<D, O> ModulationFilter<D, O> {
     }
 }
 
-/// M(x) f: the velocity `f` at x modulated around `obstacles` (see [`ModulationFilter`]); NaN if a
+/// M(x) f: the velocity `f` at x modulated around `obstacles` (see [`ModulationFilter`]), with
+/// `tail_effect` deciding each obstacle's factor while the flow moves away from it; NaN if a
 /// Gamma is NaN.
 pub fn modulate<const N: usize, O: ModulationGeometry<N>>(
     obstacles: &[O],
@@ -125,16 +137,23 @@ pub fn modulate<const N: usize, O: ModulationGeometry<N>>(
         if n.norm() == 0.0 || r.norm() == 0.0 {
             continue; // at the reference point: no direction to modulate along
         }
+        // f . n with f the velocity modulated by the obstacles before this one (f itself for one
+        // obstacle): positive or zero while moving away.
+        let outward = v.dot(&n);
+        let radial = match tail_effect {
+            TailEffect::Present => 1.0 - weight / gamma_k,
+            TailEffect::Removed if outward > 0.0 => 1.0,
+            TailEffect::Removed => 1.0 - weight / gamma_k,
+            // M_k = I: v passes this obstacle unchanged.
+            TailEffect::Unmodulated if outward >= 0.0 => continue,
+            TailEffect::Unmodulated => 1.0 - weight / gamma_k,
+        };
         let mut e = SMatrix::<f64, N, N>::zeros();
         e.set_column(0, &r);
         tangent_basis(&n, &mut e);
         let Some(e_inv) = e.try_inverse() else {
             continue;
         };
-        let mut radial = 1.0 - weight / gamma_k;
-        if tail_effect == TailEffect::Removed && v.dot(&n) > 0.0 {
-            radial = 1.0;
-        }
         let tangential = 1.0 + weight / gamma_k;
         let mut coefficients = e_inv * v;
         coefficients[0] *= radial;
