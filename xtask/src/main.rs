@@ -240,6 +240,7 @@ pub fn reproduce_into(
         }
         let start = Instant::now();
         let mut ctx = figures::Context::new(out, source, retrain, output.files);
+        ctx.progress = progress;
         match (output.make)(&mut ctx) {
             Ok(figures::Produced {
                 skipped: Some(reason),

@@ -7,6 +7,7 @@ mod main_c;
 mod scenario;
 mod spiral_landscape;
 mod table1;
+mod table1_search;
 
 use crate::plot::{save, Figure};
 use crate::staged::StagedFiles;
@@ -28,6 +29,8 @@ pub struct Context<'a> {
     pub source: &'a datasets::Source,
     /// Retrain learned models instead of loading the committed weights (`--retrain`).
     pub retrain: bool,
+    /// Print progress lines of long outputs on stderr.
+    pub progress: bool,
     out: &'a Path,
     declared: &'static [&'static str],
     staged: StagedFiles,
@@ -44,6 +47,7 @@ impl<'a> Context<'a> {
         Self {
             source,
             retrain,
+            progress: false,
             out,
             declared,
             staged: StagedFiles::new(),

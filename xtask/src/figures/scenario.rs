@@ -4,7 +4,7 @@ use crate::contour::level_set;
 use crate::plot::{Line, Marker, MarkerKind, Raster};
 use anyhow::{anyhow, Result};
 use closed_loop::{simulate, MetricSettings, Metrics, RunSettings, Trace};
-use ds_models::{DynamicalSystem, Flow, SpiralDs, SpiralSettings};
+use ds_models::{DynamicalSystem, SpiralDs, SpiralSettings};
 use geometry::Ball;
 use nalgebra::Vector2;
 use plotters::style::{RGBColor, BLACK};
@@ -26,21 +26,6 @@ pub fn spiral_settings() -> SpiralSettings {
 /// The spiral DS.
 pub fn spiral() -> Result<SpiralDs> {
     Ok(SpiralDs::new(spiral_settings())?)
-}
-
-/// The grazing case of Table I: from x0 = (2.5, 0) the nominal spiral passes a ball of radius 0.3
-/// whose surface is 3% of its radius from the point the spiral reaches at t = 1 s, on the outer
-/// side of the arc (the nominal trajectory grazes it without collision).
-pub fn grazing(ds: &SpiralDs) -> Result<(Vector2<f64>, Ball<2>)> {
-    let x0 = Vector2::new(2.5, 0.0);
-    let p = ds.flow(&x0, 1.0);
-    let v = ds.velocity(&p);
-    let mut n = Vector2::new(-v.y, v.x).normalize();
-    if n.dot(&p) < 0.0 {
-        n = -n;
-    }
-    let radius = 0.3;
-    Ok((x0, Ball::new(p + n * (radius * 1.03), radius)?))
 }
 
 /// Step, duration and goal tolerance of the analytical closed-loop runs.
