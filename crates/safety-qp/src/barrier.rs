@@ -768,7 +768,9 @@ fn escape_tick<const N: usize>(
             memory.follow = None;
         }
     }
-    if memory.follow.is_none() {
+    let follow = if let Some(follow) = memory.follow {
+        follow
+    } else {
         let (v, active, status) = escape_solve(memory, terms, s, &goal)?;
         let blocked = active && -away.dot(&v) < BLOCKED_PROGRESS * speed;
         let Some(n) = normal.filter(|_| blocked) else {
@@ -795,9 +797,7 @@ fn escape_tick<const N: usize>(
             follow.tangent = e;
         }
         memory.follow = Some(follow);
-    }
-    let Some(follow) = memory.follow else {
-        unreachable!("set above")
+        follow
     };
     // Of the obstacles within the clearance of the nearest, follow the one whose tangent leads
     // away from the others: out of a concave corner where two obstacles meet.
