@@ -93,6 +93,22 @@ impl JointLimits {
         }
     }
 
+    /// Checks that every joint of `q` lies within its position range ([`Error::OutsideLimits`]
+    /// naming the first that does not).
+    pub fn check_position(&self, q: &JointVector) -> Result<(), Error> {
+        for i in 0..JOINTS {
+            if !(self.lower[i] <= q[i] && q[i] <= self.upper[i]) {
+                return Err(Error::OutsideLimits {
+                    joint: i + 1,
+                    position: q[i],
+                    lower: self.lower[i],
+                    upper: self.upper[i],
+                });
+            }
+        }
+        Ok(())
+    }
+
     /// Checks every limit is finite, every range non-empty and every bound positive.
     pub fn validate(&self) -> Result<(), Error> {
         for i in 0..JOINTS {

@@ -90,15 +90,8 @@ impl JointShaper {
             period,
             horizon: 0,
         }; JOINTS];
+        limits.check_position(q0)?;
         for i in 0..JOINTS {
-            if !(limits.lower[i] <= q0[i] && q0[i] <= limits.upper[i]) {
-                return Err(Error::OutsideLimits {
-                    joint: i + 1,
-                    position: q0[i],
-                    lower: limits.lower[i],
-                    upper: limits.upper[i],
-                });
-            }
             let (velocity, acceleration, jerk) = (
                 limits.velocity[i] * keep,
                 limits.acceleration[i] * keep,

@@ -62,16 +62,7 @@ impl SimulatedArm {
         limits.validate()?;
         check_positive("period", period)?;
         check_finite("start position", q0.iter())?;
-        for i in 0..JOINTS {
-            if !(limits.lower[i] <= q0[i] && q0[i] <= limits.upper[i]) {
-                return Err(Error::OutsideLimits {
-                    joint: i + 1,
-                    position: q0[i],
-                    lower: limits.lower[i],
-                    upper: limits.upper[i],
-                });
-            }
-        }
+        limits.check_position(q0)?;
         Ok(Self {
             limits: *limits,
             period,

@@ -291,10 +291,7 @@ where
 /// margin, the escape's boundary clearance and its speed limit scaled to the scene (0.01 L,
 /// 0.02 L and 1 L/s).
 pub fn barrier_settings(length: f64) -> BarrierSettings {
-    let escape = match BarrierSettings::default().recovery {
-        Recovery::Escape(e) => e,
-        _ => Escape::default(),
-    };
+    let escape = Escape::default();
     BarrierSettings {
         safety_margin: BarrierSettings::default().safety_margin * length,
         recovery: Recovery::Escape(Escape {

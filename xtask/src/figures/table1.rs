@@ -19,10 +19,7 @@ use anyhow::Result;
 use closed_loop::{simulate, Metrics, Trace};
 use plotters::style::{RGBColor, BLACK};
 use reach_value::Grid;
-use safety_qp::{
-    CbfOnV, CbfOnVSettings, InfeasiblePolicy, ModulationFilter, ModulationSettings, Nominal,
-    TailEffect,
-};
+use safety_qp::{ModulationFilter, ModulationSettings, Nominal, TailEffect};
 use serde_json::{json, Map, Value};
 
 /// The CBF-on-h gains of the sweep (1/s).
@@ -99,15 +96,7 @@ pub fn runs(scenario: &Scenario, tail_effect: TailEffect) -> Result<Runs> {
     let metric_settings = scenario.metric_settings();
     let nominal = simulate(&ds, &Nominal::new(&ds, ball), x0, &settings)?;
     let value = scenario.value(&ds, ball)?;
-    let on_v = CbfOnV::new(
-        &ds,
-        &value,
-        ball,
-        CbfOnVSettings {
-            value_gain: VALUE_GAIN,
-            infeasible: InfeasiblePolicy::Priority,
-        },
-    )?;
+    let on_v = scenario.cbf_on_v(&ds, &value, ball)?;
     let on_h = scenario.cbf_on_h(&ds, ball)?;
     let modulation = ModulationFilter::new(&ds, vec![ball], ModulationSettings { tail_effect })?;
     let mut runs = Vec::new();

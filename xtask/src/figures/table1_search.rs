@@ -167,6 +167,24 @@ impl Scenario {
         )?)
     }
 
+    /// CBF-on-V alone (alpha_V = [`VALUE_GAIN`], priority fallback) on `value`.
+    pub fn cbf_on_v<'a>(
+        &self,
+        ds: &'a SpiralDs,
+        value: &'a ClosedFormValue<SpiralDs, Ball<2>>,
+        ball: Ball<2>,
+    ) -> Result<CbfOnV<&'a SpiralDs, &'a ClosedFormValue<SpiralDs, Ball<2>>, Ball<2>>> {
+        Ok(CbfOnV::new(
+            ds,
+            value,
+            ball,
+            CbfOnVSettings {
+                value_gain: VALUE_GAIN,
+                infeasible: InfeasiblePolicy::Priority,
+            },
+        )?)
+    }
+
     /// The setting as JSON (units in the keys).
     pub fn json(&self) -> Value {
         json!({
@@ -378,15 +396,7 @@ pub fn cbf_on_v_rate(scenario: &Scenario) -> Result<f64> {
     let x0 = scenario.start();
     let nominal = simulate(&ds, &Nominal::new(&ds, ball), x0, &settings)?;
     let value = scenario.value(&ds, ball)?;
-    let on_v = CbfOnV::new(
-        &ds,
-        &value,
-        ball,
-        CbfOnVSettings {
-            value_gain: VALUE_GAIN,
-            infeasible: InfeasiblePolicy::Priority,
-        },
-    )?;
+    let on_v = scenario.cbf_on_v(&ds, &value, ball)?;
     let trace = simulate(&ds, &on_v, x0, &settings)?;
     Ok(Metrics::of(&trace, &nominal, &scenario.metric_settings()).intervention_rate)
 }
