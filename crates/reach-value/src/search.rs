@@ -289,9 +289,20 @@ fn split<const N: usize>(a: &Probe<N>, b: &Probe<N>, bend: f64, threshold: f64) 
     };
     // Past the one-sided reach by OVERSHOOT: the Taylor bound from both ends then still
     // certifies the piece near a quadratic minimum (pieces grow by about 5 instead of 3).
+    // Marching only pays from an end that g rises away from (a located minimiser, or a slope
+    // out of the interval). Where g still falls from the low end into the interval, a minimum
+    // lies inside: the reach there is about slack / |g'|, tiny, and the march crept towards
+    // that minimum until the depth limit left the interval uncertified (a `Bound`, false
+    // unsafe). Bisecting finds the sign change of g', which is then located.
     let (t, s, side) = if a.g <= b.g {
+        if a.d < 0.0 && !a.minimiser {
+            return (mid, Side::Middle);
+        }
         (a.t, OVERSHOOT * reach(a.g, a.d), Side::Low)
     } else {
+        if b.d > 0.0 && !b.minimiser {
+            return (mid, Side::Middle);
+        }
         (b.t, -OVERSHOOT * reach(b.g, -b.d), Side::High)
     };
     // t + s can round onto an end when s is within an ulp of w: the split must be strictly

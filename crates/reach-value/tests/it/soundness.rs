@@ -268,8 +268,65 @@ fn star_obstacles_are_resolved_not_given_up() {
         }
     }
     assert!(evaluated > 1000, "{evaluated}");
+    // 8 of 1,500 were bounds while the search marched from a low end that g still fell from
+    // (see the next test); none since.
     assert!(
-        bounds * 100 < evaluated,
+        bounds * 500 < evaluated,
         "{bounds} of {evaluated} evaluations are bounds"
     );
+}
+
+/// Regression (the liveness benchmark's spiral family, seed 12, scene 9: the one safe run the
+/// default filter corrected, 16 ticks): from this state g(tau) = h(phi_tau x) rises, falls to a
+/// local minimum at tau = 0.1408 s and rises again past the grid point at 0.1416 s. That interval
+/// is no bracket (g' > 0 at both ends), and the search marched into it from its lower end at
+/// 0.1416 s, where g still falls towards the minimum: steps of about 1e-5 s, the depth limit
+/// after 60, and V came back as the bound -0.425 (false unsafe). Now it bisects there and locates
+/// the minimum.
+#[test]
+fn a_minimum_next_to_a_falling_low_end_is_located() {
+    use ds_models::Flow;
+    use geometry::{Flower, StarShape};
+    use reach_value::MinimiserKind;
+    let ds = SpiralDs::new(SpiralSettings {
+        decay_rate: 0.5942734577773183,
+        angular_rate: 1.0213683320065758,
+        attractor: Vector2::zeros(),
+    })
+    .unwrap();
+    let star = StarShape::flower(
+        Vector2::new(2.616045908938141, -1.0537405009823988),
+        Flower {
+            mean_radius: 0.5487581106798691,
+            amplitude: 0.1446490373662024,
+            lobes: 5,
+            orientation: 3.1289120071941627,
+        },
+    )
+    .unwrap();
+    let settings = ClosedFormSettings {
+        horizon: reach_value::Horizon {
+            rule: reach_value::HorizonRule::LyapunovLevel,
+            eta: 0.01,
+        },
+        ..ClosedFormSettings::default()
+    };
+    let value = ClosedFormValue::new(&ds, star, settings).unwrap();
+    let x = Vector2::new(2.131277078823974, -0.6346643405195562);
+    let sample = value.evaluate(&x).unwrap();
+    // An independent fine scan of the closed-form flow over the window.
+    let steps = 400_000;
+    let reference = (0..=steps)
+        .map(|k| {
+            let t = sample.horizon * k as f64 / steps as f64;
+            star.value(&ds.flow(&x, t))
+        })
+        .fold(f64::INFINITY, f64::min);
+    assert_eq!(sample.minimiser.kind, MinimiserKind::Interior, "{sample:?}");
+    assert!(
+        (sample.value - reference).abs() < 1e-7 && reference > 0.18,
+        "V = {} against the reference {reference}",
+        sample.value
+    );
+    assert!((sample.minimiser.time - 0.1408).abs() < 1e-3, "{sample:?}");
 }
