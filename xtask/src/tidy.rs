@@ -15,6 +15,7 @@ const ALLOWED: &[(&str, &[&str])] = &[
     ("datasets", &[]),
     ("ds-learn", &["ds-models"]),
     ("arm", &[]),
+    ("se3", &[]),
     (
         "liveness",
         &[
@@ -62,6 +63,7 @@ const PURE: &[(&str, &[&str])] = &[
     ("closed-loop", &[]),
     ("liveness", &[]),
     ("arm", &[]),
+    ("se3", &[]),
     // Scoped threads for independent, deterministically combined candidate fits.
     ("ds-learn", &["std::thread"]),
 ];
