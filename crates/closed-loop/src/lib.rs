@@ -8,7 +8,9 @@
 //! Traces record every step and the lowest h met at any RK4 stage ([`Trace::lowest_safety`]);
 //! [`Metrics`] computes the numbers of Table I (intervention rate, total effort, peak correction,
 //! path deviation) and of the SE(3) table (intervention lead, correction-active fraction, boundary
-//! distance, RMS command jerk), plus minimum h and goal reaching.
+//! distance, RMS command jerk), plus minimum h and goal reaching. [`Comparison`] runs the nominal
+//! and the filtered system from one start and compares them; [`lyapunov_residual`] checks the
+//! certified decay of V_L along a run (Eq. eqn_stability).
 //!
 //! A run never panics, hangs or exhausts memory: settings are validated up front (typed
 //! [`Error`]s; a run takes at most [`MAX_STEPS`] steps) and traces grow as the run goes. A filter
@@ -34,8 +36,11 @@
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 
+mod evaluation;
 mod metrics;
 mod sim;
+
+pub use evaluation::{lyapunov_residual, Comparison};
 
 pub use metrics::{MetricSettings, Metrics};
 pub use sim::{

@@ -3,13 +3,13 @@
 use crate::contour::level_set;
 use crate::plot::{Line, Marker, MarkerKind, Raster};
 use anyhow::{anyhow, Result};
-use closed_loop::{simulate, MetricSettings, Metrics, RunSettings, Trace};
+use closed_loop::{Comparison, MetricSettings, Metrics, RunSettings, Trace};
 use ds_models::{DynamicalSystem, SpiralDs, SpiralSettings};
 use geometry::Ball;
 use nalgebra::Vector2;
 use plotters::style::{RGBColor, BLACK};
 use reach_value::{landscape, Grid, ValueFunction};
-use safety_qp::{Nominal, SafetyFilter};
+use safety_qp::SafetyFilter;
 use serde_json::{json, Map, Value};
 
 use super::Produced;
@@ -135,8 +135,8 @@ pub fn attractor_marker(at: Vector2<f64>) -> Marker {
     }
 }
 
-/// The nominal (dashed) and filtered (solid) runs from `x0`, drawn in one colour: their lines and
-/// the start marker are appended, and the per-start numbers (JSON, every `path_stride`-th sample of
+/// The nominal (dashed) and filtered (solid) runs from `x0` (`closed_loop::Comparison`), drawn in
+/// one colour: their lines and the start marker are appended, and the per-start numbers (JSON, every `path_stride`-th sample of
 /// the filtered path) and the filtered run's metrics are returned.
 #[allow(clippy::too_many_arguments)]
 pub fn compare_rollouts(
@@ -151,9 +151,11 @@ pub fn compare_rollouts(
     lines: &mut Vec<Line>,
     markers: &mut Vec<Marker>,
 ) -> Result<(Map<String, Value>, Metrics)> {
-    let nominal = simulate(ds, &Nominal::new(ds, ball), x0, run)?;
-    let filtered = simulate(ds, filter, x0, run)?;
-    let m = Metrics::of(&filtered, &nominal, &METRICS);
+    let Comparison {
+        nominal,
+        filtered,
+        metrics: m,
+    } = Comparison::run(ds, filter, ball, x0, run, &METRICS)?;
     lines.push(path(&nominal, colour, true, None));
     lines.push(path(&filtered, colour, false, None));
     markers.push(Marker {
@@ -162,15 +164,10 @@ pub fn compare_rollouts(
         colour,
         size: 5,
     });
-    let nominal_min_h = nominal
-        .samples
-        .iter()
-        .map(|s| s.safety)
-        .fold(f64::INFINITY, f64::min);
     let numbers = json!({
         "start": [round9(x0.x), round9(x0.y)],
         "value_at_start": round9(value.evaluate(&x0)?.value),
-        "nominal_min_h": round9(nominal_min_h),
+        "nominal_min_h": round9(nominal.min_safety()),
         "filtered_min_h": round9(m.min_safety),
         "intervention_rate": round9(m.intervention_rate),
         "filtered_path": path_json(&filtered, path_stride),

@@ -8,8 +8,8 @@ use super::scenario::{
     attractor_marker, ball_json, path, path_json, round9, run_json, spiral_json, value_raster,
 };
 use super::table1_search::{
-    first_intervention, min_h, numbers, orderings_hold, searched, Scenario, SearchResult, GRID,
-    NUMBER_NAMES, PAPER, TABLE_TAIL_EFFECT, VALUE_GAIN,
+    numbers, orderings_hold, searched, Scenario, SearchResult, GRID, NUMBER_NAMES, PAPER,
+    TABLE_TAIL_EFFECT, VALUE_GAIN,
 };
 use super::Produced;
 use crate::plot::{
@@ -310,7 +310,7 @@ pub fn make(ctx: &mut super::Context<'_>) -> Result<Produced> {
     let ball = scenario.obstacle(&ds)?;
     let x0 = scenario.start();
     let settings = scenario.run_settings();
-    let clearance = min_h(&table.nominal);
+    let clearance = table.nominal.min_safety();
     let metric = |key: &str| {
         table
             .metrics(key)
@@ -343,7 +343,7 @@ pub fn make(ctx: &mut super::Context<'_>) -> Result<Produced> {
             .runs
             .iter()
             .find(|r| r.0 == key)
-            .and_then(|r| first_intervention(&r.2, scenario.intervention_threshold))
+            .and_then(|r| r.2.first_intervention(scenario.intervention_threshold))
     };
     md.push_str(&figure_note(
         found,
@@ -409,7 +409,7 @@ pub fn make(ctx: &mut super::Context<'_>) -> Result<Produced> {
         &metric_rows(&sweep_ms),
     );
     md.push('\n');
-    md.push_str(&describe(&fast, min_h(&fast_nominal)));
+    md.push_str(&describe(&fast, fast_nominal.min_safety()));
     md.push_str(
         "\n\nThe setting Table I used before the search. The spiral is fast here (|f| about 3 m/s where it grazes), so with alpha_h = 1 CBF-on-h engages long before the obstacle, \
          and intervenes earlier and longer as alpha_h shrinks. Modulation with the library's two behaviours (`Present`, `Removed`) corrects at every step: \

@@ -358,34 +358,16 @@ fn prefix(trace: &Trace<2>, duration: f64, step: f64) -> Trace<2> {
     }
 }
 
-/// The time of the first step whose correction exceeds `eps` (none when there is none).
-pub fn first_intervention(trace: &Trace<2>, eps: f64) -> Option<f64> {
-    trace
-        .samples
-        .iter()
-        .find(|s| s.correction.norm() > eps)
-        .map(|s| s.time)
-}
-
 /// Fig. "cbf" as the paper describes it: CBF-on-h is off at the start (it fires as the trajectory
 /// passes the obstacle) and modulation engages before it (from afar).
 pub fn engages_as_the_paper_says(on_h: &Trace<2>, modulation: &Trace<2>, eps: f64) -> bool {
     match (
-        first_intervention(on_h, eps),
-        first_intervention(modulation, eps),
+        on_h.first_intervention(eps),
+        modulation.first_intervention(eps),
     ) {
         (Some(h), Some(m)) => h > 0.0 && m < h,
         _ => false,
     }
-}
-
-/// min h over the samples of a run.
-pub fn min_h(trace: &Trace<2>) -> f64 {
-    trace
-        .samples
-        .iter()
-        .map(|s| s.safety)
-        .fold(f64::INFINITY, f64::min)
 }
 
 /// The intervention rate of CBF-on-V in `scenario` (the metric settings' threshold).
@@ -535,7 +517,7 @@ fn evaluate_geometry(
     let (mut evaluated, mut admissible) = (0, 0);
     for &duration in grid.duration {
         let nominal = prefix(&nominal, duration, step);
-        if min_h(&nominal) <= 0.0 {
+        if nominal.min_safety() <= 0.0 {
             evaluated += grid.safety_gain.len() * grid.intervention_threshold.len();
             continue;
         }
