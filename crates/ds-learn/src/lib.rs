@@ -8,6 +8,9 @@
 //!
 //! [`import_lpvds_json`] reads the output of the public Python `lpvds` package; [`evaluation`]
 //! holds the reproduction metrics (velocity error, arc-length RMSE, DTW, convergence).
+//! [`ValueTargets`] are the clipped rollout targets of the value network V_theta
+//! ([`fit_value_network`]) and [`ValueAccuracy`] its errors and false-safe states against the
+//! exact V.
 //!
 //! Bad input is a typed [`Error`] naming the culprit with its number, never a panic, a hang or a
 //! NaN result: demonstrations are checked once for all consumers (equal lengths, finite samples,
@@ -59,6 +62,7 @@ mod rng;
 mod stability;
 pub mod tape;
 mod value_net;
+mod value_targets;
 
 pub use error::Error;
 pub use gmm::{fit_gmm, select_gmm, Gmm, GmmSettings, MAX_COMPONENTS, MAX_EM_ITERATIONS};
@@ -69,3 +73,4 @@ pub use node::{fit_stable_node, NodeFit, NodeProgress, NodeSettings};
 pub use rng::SplitMix64;
 pub use stability::{common_lyapunov, lyapunov_from_data, matrices_from_data};
 pub use value_net::{fit_value_network, ValueNetFit, ValueNetProgress, ValueNetSettings};
+pub use value_targets::{ValueAccuracy, ValueTargets};

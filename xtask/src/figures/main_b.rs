@@ -16,9 +16,12 @@ use super::scenario::{
 use super::Produced;
 use crate::plot::{circle, Arrangement, Figure, MapPanel, Panel, PALETTE};
 use anyhow::{Context as _, Result};
-use closed_loop::{simulate, Metrics, Trace};
+use closed_loop::{lyapunov_residual, simulate, Metrics};
 use ds_learn::evaluation::evaluate;
-use ds_learn::{fit_stable_node, fit_value_network, NodeSettings, Trajectory, ValueNetSettings};
+use ds_learn::{
+    fit_stable_node, fit_value_network, NodeSettings, Trajectory, ValueAccuracy, ValueNetSettings,
+    ValueTargets,
+};
 use ds_models::neural::{ValueNetwork, ValueNetworkParameters};
 use ds_models::{DynamicalSystem, StableNode, StableNodeParameters};
 use geometry::SafetyFunction;
@@ -28,7 +31,7 @@ use reach_value::{
     ValueFunction,
 };
 use safety_qp::{
-    FilterStatus, InfeasiblePolicy, LastLayerFilter, LastLayerSettings, LyapunovSlackFilter,
+    InfeasiblePolicy, LastLayerFilter, LastLayerSettings, LyapunovSlackFilter,
     LyapunovSlackSettings, SafetyFilter, StackedFilter, StackedSettings,
 };
 use serde_json::{json, Value};
@@ -117,22 +120,18 @@ pub fn train_value(
     let exact = RolloutValue::new(ds, ball, exact_settings())?;
     let (train, _) = value_grids(&demonstration_grid(demos));
     let started = std::time::Instant::now();
-    // The filter needs V_theta near {V = 0}; above one obstacle radius V is clipped (there the
-    // constraint grad V . (f + u) + alpha V >= 0 holds for any V > 0 with grad V = 0, so the
-    // filter is inactive either way), which spends the network's capacity on the boundary.
-    let ceiling = target_ceiling(&ball);
-    let targets: Vec<f64> = exact_on(&exact, &train)?
-        .into_iter()
-        .map(|v| v.min(ceiling))
-        .collect();
+    // Clipped above one obstacle radius (`ValueTargets`: the filter is inactive there either
+    // way), which spends the network's capacity on the {V = 0} boundary.
+    let states = nodes(&train);
+    let targets = ValueTargets::clipped(states, &exact_on(&exact, &train)?, target_ceiling(&ball))?;
     if progress {
         eprintln!(
             "  value targets: {} exact rollout values in {:.1} s",
-            targets.len(),
+            targets.targets.len(),
             started.elapsed().as_secs_f64()
         );
     }
-    let fit = fit_value_network(&nodes(&train), &targets, settings, &mut |p| {
+    let fit = fit_value_network(&targets.states, &targets.targets, settings, &mut |p| {
         if progress && p.iteration % 1000 == 0 {
             eprintln!("  value network: step {} loss {:.3e}", p.iteration, p.loss);
         }
@@ -151,58 +150,20 @@ fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T> {
     serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))
 }
 
-/// V_theta against the exact V on the held-out nodes (errors against the clipped exact V, the
-/// regression target; signs against the exact V itself).
-fn accuracy(learned: &[f64], exact: &[f64], ceiling: f64) -> Value {
-    let n = exact.len() as f64;
-    let errors: Vec<f64> = learned
-        .iter()
-        .zip(exact)
-        .map(|(a, b)| (a - b.min(ceiling)).abs())
-        .collect();
-    let agree = learned
-        .iter()
-        .zip(exact)
-        .filter(|(a, b)| (**a >= 0.0) == (**b >= 0.0))
-        .count();
-    let unsafe_count = exact.iter().filter(|v| **v < 0.0).count();
-    let false_safe = learned
-        .iter()
-        .zip(exact)
-        .filter(|(a, b)| **a >= 0.0 && **b < 0.0)
-        .count();
-    let false_unsafe = learned
-        .iter()
-        .zip(exact)
-        .filter(|(a, b)| **a < 0.0 && **b >= 0.0)
-        .count();
+/// V_theta against the exact V on the held-out nodes (`ds_learn::ValueAccuracy`: errors against
+/// the clipped exact V, the regression target; signs against the exact V itself) as JSON.
+fn accuracy_json(a: &ValueAccuracy) -> Value {
     json!({
-        "held_out_nodes": exact.len(),
-        "max_abs_error_m": round9(errors.iter().fold(0.0f64, |m, e| m.max(*e))),
-        "mean_abs_error_m": round9(errors.iter().sum::<f64>() / n),
-        "sign_agreement": round9(agree as f64 / n),
-        "unsafe_nodes": unsafe_count,
-        "false_safe_nodes": false_safe,
-        "false_safe_rate": round9(false_safe as f64 / n),
-        "false_safe_rate_among_unsafe": round9(false_safe as f64 / unsafe_count.max(1) as f64),
-        "false_unsafe_nodes": false_unsafe,
+        "held_out_nodes": a.states,
+        "max_abs_error_m": round9(a.max_abs_error),
+        "mean_abs_error_m": round9(a.mean_abs_error),
+        "sign_agreement": round9(a.sign_agreement),
+        "unsafe_nodes": a.unsafe_states,
+        "false_safe_nodes": a.false_safe,
+        "false_safe_rate": round9(a.false_safe_rate()),
+        "false_safe_rate_among_unsafe": round9(a.false_safe_rate_among_unsafe()),
+        "false_unsafe_nodes": a.false_unsafe,
     })
-}
-
-/// The largest CLF residual grad V_L . x_dot + alpha_L V_L along a run (<= 0: the certified decay
-/// held) and the fraction of ticks whose constraints were infeasible.
-fn run_extras(ds: &StableNode<2>, trace: &Trace<2>) -> (f64, f64) {
-    let c = ds.certificate();
-    let mut worst = f64::NEG_INFINITY;
-    let mut infeasible = 0usize;
-    for s in &trace.samples {
-        let (v, g) = c.lyapunov_and_gradient(&s.state);
-        worst = worst.max(g.dot(&s.command) + c.decay_rate() * v);
-        if matches!(s.status, FilterStatus::Infeasible { .. }) {
-            infeasible += 1;
-        }
-    }
-    (worst, infeasible as f64 / trace.samples.len().max(1) as f64)
 }
 
 /// Writes `main_b.{png,svg}` and `node_filters.md`, or skips without the dataset.
@@ -244,7 +205,7 @@ pub fn make(ctx: &mut super::Context<'_>) -> Result<Produced> {
         .iter()
         .map(|x| learned.evaluate(x).map(|v| v.value))
         .collect::<Result<_, _>>()?;
-    let accuracy = accuracy(&learned_held, &exact_held, target_ceiling(&ball));
+    let accuracy = ValueAccuracy::of(&learned_held, &exact_held, target_ceiling(&ball))?;
     let learned_map: Vec<f64> = nodes(&grid)
         .iter()
         .map(|x| learned.evaluate(x).map(|v| v.value))
@@ -384,9 +345,8 @@ pub fn make(ctx: &mut super::Context<'_>) -> Result<Produced> {
             reached += usize::from(m.goal_time.is_some());
             rate += m.intervention_rate / starts.len() as f64;
             effort += m.total_effort / starts.len() as f64;
-            let (c, i) = run_extras(&ds, &trace);
-            clf = clf.max(c);
-            infeasible = infeasible.max(i);
+            clf = clf.max(lyapunov_residual(&trace, ds.certificate()));
+            infeasible = infeasible.max(trace.infeasible_fraction());
         }
         table.push_str(&format!(
             "| {name} | {:.3} | {reached}/{} | {:.3} | {:.3} | {:.2e} | {:.1}% |\n",
@@ -407,7 +367,7 @@ pub fn make(ctx: &mut super::Context<'_>) -> Result<Produced> {
             "max_infeasible_fraction": round9(infeasible),
         }));
     }
-    let a = &accuracy;
+    let a = accuracy_json(&accuracy);
     table.push_str(&format!(
         "\n## The learned value network against the exact rollout V\n\n\
          {} held-out nodes (41 x 41, between the 40 x 40 training nodes); errors against the exact V \
@@ -468,7 +428,7 @@ pub fn make(ctx: &mut super::Context<'_>) -> Result<Produced> {
             "converged": reproduction.converged,
             "worst_final_distance_m": round9(reproduction.worst_final_distance),
         },
-        "value_network_accuracy": accuracy,
+        "value_network_accuracy": a,
         "starts": per_start,
         "filters": method_results,
         "h_at_starts": starts.iter().map(|x| round9(ball.value(x))).collect::<Vec<_>>(),
