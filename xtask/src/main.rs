@@ -8,7 +8,9 @@ mod learn;
 mod liveness;
 mod options;
 mod plot;
+mod pretty;
 mod staged;
+mod thin;
 mod tidy;
 mod train;
 
@@ -291,7 +293,7 @@ pub fn reproduce_into(
             "outputs": results,
         });
         let mut staged = StagedFiles::new();
-        staged.write(&results_path, serde_json::to_string_pretty(&doc)? + "\n")?;
+        staged.write(&results_path, pretty::to_text(&doc))?;
         staged.commit()?;
         if progress {
             eprintln!("      wrote {}", results_path.display());

@@ -254,7 +254,7 @@ pub fn make(ctx: &mut super::Context<'_>) -> Result<Produced> {
         );
     }
     let figure = Figure {
-        size: (1560, 560),
+        size: (1560, 460),
         caption: "Head-on approach of a star obstacle: background h (red inside), dots far starts, triangles surface starts, x spurious equilibria, gold goal".into(),
         panels,
         arrangement: Arrangement::Row,

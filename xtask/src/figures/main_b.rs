@@ -266,7 +266,7 @@ pub fn make(ctx: &mut super::Context<'_>) -> Result<Produced> {
         per_start.push(numbers);
     }
     let figure = Figure {
-        size: (720, 760),
+        size: (660, 940),
         caption: "(b) Neural ODE on JShape, learned V: nominal (dashed), filtered (solid)".into(),
         panels: vec![Panel::Map(MapPanel {
             title: format!(

@@ -75,7 +75,7 @@ pub fn make(ctx: &mut super::Context<'_>) -> Result<Produced> {
         per_start.push(numbers);
     }
     let figure = Figure {
-        size: (720, 760),
+        size: (660, 940),
         caption: "(c) LPV-DS learned on LASA JShape: nominal (dashed) and filtered (solid)".into(),
         panels: vec![Panel::Map(MapPanel {
             title: format!(

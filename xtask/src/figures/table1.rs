@@ -466,7 +466,7 @@ pub fn make(ctx: &mut super::Context<'_>) -> Result<Produced> {
         .map(|r| r.3.peak_correction)
         .fold(0.0, f64::max);
     let figure = Figure {
-        size: (760, 1040),
+        size: (710, 1040),
         caption: "Three filters on the spiral DS, nominal trajectory grazing the obstacle".into(),
         panels: vec![
             Panel::Map(MapPanel {
