@@ -8,7 +8,8 @@
 //!
 //! Models: [`LinearDs`] x_dot = A (x - x*) for any Hurwitz A (also non-normal), [`SpiralDs`],
 //! the LPV-DS [`LpvDs`] (Sec. "LPV-DS") and the stable Neural ODE [`StableNode`] with its ICNN
-//! Lyapunov function (Sec. "Neural ODE", module [`neural`]); parameters serialise to JSON with
+//! Lyapunov function (Sec. "Neural ODE", module [`neural`]) and the diffeomorphic latent-space DS
+//! [`LatentDs`] (Sec. "Latent-Space DS", module [`latent`]); parameters serialise to JSON with
 //! the `serde` feature.
 //! A [`StabilityCertificate`] is never trusted: constructors either derive it (Lyapunov equation) or
 //! verify the one given, and reject unstable or non-finite input with a typed [`Error`].
@@ -33,6 +34,7 @@
 
 mod certificate;
 mod error;
+pub mod latent;
 mod linear;
 mod lpv;
 pub mod neural;
@@ -40,6 +42,7 @@ mod spiral;
 
 pub use certificate::{LyapunovFunction, StabilityCertificate};
 pub use error::Error;
+pub use latent::{LatentDs, LatentDsParameters};
 pub use linear::{matrix_exponential, LinearDs};
 pub use lpv::{LpvDs, LpvDsParameters};
 pub use neural::{StableNode, StableNodeParameters};
