@@ -15,6 +15,9 @@
 //! - any DS: [`RolloutValue`], adaptive Dormand-Prince 5(4) with dense output and the variational
 //!   equation dS/dt = J_f S for the gradient (Secs. "Neural ODE", "LPV-DS");
 //! - the smooth softmin over a sampled rollout of the SE(3) section: [`SoftminValue`];
+//! - the diffeomorphic latent-space DS: [`LatentValue`], closed form in latent coordinates
+//!   ([`LatentCertificate`]) on a sound latent image of the obstacle ([`LatentCircle`]; Sec.
+//!   "Latent-Space DS");
 //! - several obstacles of one DS on one shared rollout: [`RolloutValues`], each obstacle's V_i
 //!   bit for bit its own [`RolloutValue`]'s, at the cost of one integration (docs/math.md, "One
 //!   rollout for k obstacles").
@@ -63,6 +66,7 @@ mod error;
 mod horizon;
 #[cfg(feature = "landscape")]
 mod landscape;
+mod latent;
 mod learned;
 mod moving;
 mod ode;
@@ -77,6 +81,10 @@ pub use error::Error;
 pub use horizon::{BoundHorizon, Horizon, HorizonCap, HorizonRule, HorizonTime};
 #[cfg(feature = "landscape")]
 pub use landscape::{landscape, Grid, Landscape};
+pub use latent::{
+    minimum_enclosing_circle, LatentCertificate, LatentCircle, LatentObstacleSettings, LatentValue,
+    MAX_BOUNDARY_SAMPLES,
+};
 pub use learned::LearnedValue;
 pub use moving::{MovingObstacle, Predictive};
 pub use rollout::{RolloutSettings, RolloutValue, MAX_SAMPLES_PER_STEP, MAX_STEPS};

@@ -8,6 +8,7 @@ mod bad_input;
 mod common;
 mod gradient;
 mod invariance;
+mod latent;
 mod moving;
 mod neural;
 mod predicted;
