@@ -6,6 +6,9 @@
 //! Clarabel's second-order cones (2-D LMIs need no SDP and no BLAS). The result is certified by
 //! `ds_models::LpvDs::new`, and an uncertified model is never returned.
 //!
+//! The diffeomorphic latent-space DS of Sec. "Latent-Space DS": [`fit_latent_ds`] fits the
+//! coupling-layer bijection psi by velocity matching on the same tape as the Neural ODE.
+//!
 //! [`import_lpvds_json`] reads the output of the public Python `lpvds` package; [`evaluation`]
 //! holds the reproduction metrics (velocity error, arc-length RMSE, DTW, convergence).
 //! [`ValueTargets`] are the clipped rollout targets of the value network V_theta
@@ -55,6 +58,7 @@ mod error;
 pub mod evaluation;
 mod gmm;
 mod import;
+mod latent;
 mod lpv;
 mod nn;
 mod node;
@@ -67,6 +71,7 @@ mod value_targets;
 pub use error::Error;
 pub use gmm::{fit_gmm, select_gmm, Gmm, GmmSettings, MAX_COMPONENTS, MAX_EM_ITERATIONS};
 pub use import::import_lpvds_json;
+pub use latent::{fit_latent_ds, LatentFit, LatentProgress, LatentSettings};
 pub use lpv::{fit_lpvds, ClusterFeatures, LpvFit, LpvSettings, Stage, Trajectory, MAX_CANDIDATES};
 pub use nn::MAX_TRAINING_ITERATIONS;
 pub use node::{fit_stable_node, NodeFit, NodeProgress, NodeSettings};

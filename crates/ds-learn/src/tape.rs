@@ -37,6 +37,14 @@ pub enum Map {
     SmoothRelu(f64),
     /// Its slope.
     SmoothReluSlope(f64),
+    /// cos(z) (random-Fourier features of the latent DS's coupling layers).
+    Cos,
+    /// sin(z).
+    Sin,
+    /// e^z.
+    Exp,
+    /// sqrt(z), for z > 0.
+    Sqrt,
 }
 
 impl Map {
@@ -74,6 +82,16 @@ impl Map {
             Map::SmoothReluSlope(d) => {
                 let (_, s, ss) = smooth_relu(z, d);
                 (s, ss)
+            }
+            Map::Cos => (z.cos(), -z.sin()),
+            Map::Sin => (z.sin(), z.cos()),
+            Map::Exp => {
+                let e = z.exp();
+                (e, e)
+            }
+            Map::Sqrt => {
+                let r = z.sqrt();
+                (r, 0.5 / r)
             }
         }
     }

@@ -69,9 +69,16 @@ pub struct BijectionParameters {
     serde(rename_all = "snake_case")
 )]
 pub enum LatentDynamics {
-    /// y_dot = -y / ||y|| (0 at y = 0): phi_tau(y0) = y0 max(1 - tau / ||y0||, 0), exact horizon
-    /// T = ||y0|| (latent lengths are seconds).
-    UnitSpeed,
+    /// y_dot = -y / max(||y||, core_radius) (0 at y = 0). With `core_radius` 0 this is the
+    /// paper's unit-speed decay, phi_tau(y0) = y0 max(1 - tau / ||y0||, 0), exact horizon
+    /// T = ||y0|| (latent lengths are seconds); it is discontinuous at the origin, so fixed-step
+    /// integrators chatter there. A core radius c > 0 (latent seconds, finite) keeps unit speed
+    /// down to ||y|| = c and decays exponentially at rate 1/c inside: the same straight path, so
+    /// the same value function (docs/math.md, "Latent-space DS").
+    UnitSpeed {
+        /// c (latent units, finite, >= 0).
+        core_radius: f64,
+    },
     /// y_dot = -rate y (rate in 1/s): phi_tau(y0) = y0 e^{-rate tau}.
     Exponential {
         /// k (1/s, > 0).
@@ -399,12 +406,15 @@ impl LatentDynamics {
     #[inline]
     fn velocity<T: Real>(self, y: [T; 2]) -> [T; 2] {
         match self {
-            Self::UnitSpeed => {
+            Self::UnitSpeed { core_radius } => {
                 let r2 = y[0] * y[0] + y[1] * y[1];
                 if r2.value() == 0.0 {
                     return [T::constant(0.0), T::constant(0.0)];
                 }
                 let r = r2.value().sqrt();
+                if r <= core_radius {
+                    return [y[0] * (-1.0 / core_radius), y[1] * (-1.0 / core_radius)];
+                }
                 let r = r2.chain(r, 0.5 / r);
                 [-(y[0] / r), -(y[1] / r)]
             }
@@ -414,7 +424,8 @@ impl LatentDynamics {
 }
 
 /// V_L of the latent DS: e^{||psi(x)||} - 1 for the unit-speed decay (V_L_dot = -e^{||y||} <=
-/// -V_L: alpha_L = 1/s), ||psi(x)||^2 for y_dot = -k y (alpha_L = 2k). Its sublevel sets are
+/// -V_L: alpha_L = 1/s; inside a core of radius c, V_L_dot = -e^r r / c <= -(e^r - 1) / c:
+/// alpha_L = min(1, 1/c)), ||psi(x)||^2 for y_dot = -k y (alpha_L = 2k). Its sublevel sets are
 /// psi^-1 of discs: connected and containing x* but not star-shaped in general; connectedness is
 /// what the terminal level needs (a connected sublevel set below the minimum on the eta-sphere
 /// cannot cross it; docs/math.md, "Latent-space DS").
@@ -427,7 +438,7 @@ pub struct LatentLyapunov {
 impl LatentLyapunov {
     fn of_radius(&self, r: f64) -> f64 {
         match self.dynamics {
-            LatentDynamics::UnitSpeed => r.exp_m1(),
+            LatentDynamics::UnitSpeed { .. } => r.exp_m1(),
             LatentDynamics::Exponential { .. } => r * r,
         }
     }
@@ -438,7 +449,7 @@ impl LyapunovFunction<2> for LatentLyapunov {
         let (y, j) = self.bijection.forward_with_jacobian(x);
         let r = y.norm();
         match self.dynamics {
-            LatentDynamics::UnitSpeed => {
+            LatentDynamics::UnitSpeed { .. } => {
                 let g = if r > 0.0 {
                     j.transpose() * (y * (r.exp() / r))
                 } else {
@@ -469,7 +480,7 @@ impl LyapunovFunction<2> for LatentLyapunov {
 /// let layer = CouplingParameters { rotation: 0.3, updates: 1, frequencies: vec![2.0], phases: vec![0.5], weights: vec![0.2], slope: 0.1 };
 /// let ds = LatentDs::new(LatentDsParameters {
 ///     bijection: BijectionParameters { attractor: vec![0.0, 0.0], scale: 1.0, layers: vec![layer], latent_scales: vec![2.0, 1.0] },
-///     dynamics: LatentDynamics::UnitSpeed,
+///     dynamics: LatentDynamics::UnitSpeed { core_radius: 0.0 },
 /// })?;
 /// let x = Vector2::new(0.4, -0.2);
 /// let psi = ds.bijection();
@@ -495,7 +506,21 @@ impl LatentDs {
         let dynamics = parameters.dynamics;
         let l_inv = bijection.inverse_lipschitz();
         let (rate, c1) = match dynamics {
-            LatentDynamics::UnitSpeed => (1.0, 0.5 / (l_inv * l_inv)),
+            LatentDynamics::UnitSpeed { core_radius } => {
+                finite("latent core radius", core_radius)?;
+                if core_radius < 0.0 {
+                    return Err(Error::NotPositive {
+                        what: "latent core radius (0 allowed)",
+                        value: core_radius,
+                    });
+                }
+                let rate = if core_radius > 1.0 {
+                    1.0 / core_radius
+                } else {
+                    1.0
+                };
+                (rate, 0.5 / (l_inv * l_inv))
+            }
             LatentDynamics::Exponential { rate } => {
                 crate::check_positive(&[("latent decay rate", rate)])?;
                 (2.0 * rate, 1.0 / (l_inv * l_inv))
@@ -533,13 +558,22 @@ impl LatentDs {
     /// The latent rollout phi_tau(y0) (exact; paper, Sec. "Latent-Space DS").
     pub fn latent_flow(&self, y0: &Vector2<f64>, tau: f64) -> Vector2<f64> {
         match self.dynamics {
-            LatentDynamics::UnitSpeed => {
+            LatentDynamics::UnitSpeed { core_radius } => {
                 let r = y0.norm();
                 if r == 0.0 {
-                    *y0
-                } else {
-                    y0 * (1.0 - tau / r).max(0.0)
+                    return *y0;
                 }
+                // Unit speed down to the core, then e^{-s / c} inside it.
+                let (r_core, s) = if r > core_radius {
+                    let t_core = r - core_radius;
+                    if tau <= t_core || core_radius == 0.0 {
+                        return y0 * (1.0 - tau / r).max(0.0);
+                    }
+                    (core_radius, tau - t_core)
+                } else {
+                    (r, tau)
+                };
+                y0 * (r_core / r * (-s / core_radius).exp())
             }
             LatentDynamics::Exponential { rate } => y0 * (-rate * tau).exp(),
         }
@@ -569,10 +603,11 @@ impl DynamicalSystem<2> for LatentDs {
         Vector2::new(f[0], f[1])
     }
 
-    /// J_f by one forward-mode pass. The unit-speed field is not differentiable at x* (it
-    /// reaches x* in finite time at nonzero speed): NaN there.
+    /// J_f by one forward-mode pass. The unit-speed field without a core is not differentiable
+    /// at x* (it reaches x* in finite time at nonzero speed): NaN there. With a core, J_f jumps
+    /// on the core's boundary; the one-sided value of the inner side is returned on it.
     fn jacobian(&self, x: &Vector2<f64>) -> Matrix2<f64> {
-        if self.dynamics == LatentDynamics::UnitSpeed
+        if self.dynamics == (LatentDynamics::UnitSpeed { core_radius: 0.0 })
             && self.bijection.forward(x) == Vector2::zeros()
         {
             return Matrix2::repeat(f64::NAN);

@@ -236,7 +236,18 @@ fn minimiser(dynamics: LatentDynamics, y0: &Vector2<f64>, t: f64, head_on: bool)
         MinimiserKind::Interior
     };
     let time = match dynamics {
-        LatentDynamics::UnitSpeed => (1.0 - t) * r,
+        LatentDynamics::UnitSpeed { core_radius } => {
+            let closest = t * r;
+            if closest >= core_radius || core_radius == 0.0 {
+                (1.0 - t) * r
+            } else if t > 0.0 {
+                // Unit speed to the core, then e^{-s / c} inside it.
+                let entry = r.min(core_radius);
+                (r - entry) + core_radius * (entry / closest).ln()
+            } else {
+                f64::INFINITY
+            }
+        }
         LatentDynamics::Exponential { rate } => {
             if t > 0.0 {
                 -t.ln() / rate
@@ -255,14 +266,16 @@ fn minimiser(dynamics: LatentDynamics, y0: &Vector2<f64>, t: f64, head_on: bool)
 
 fn horizon(dynamics: LatentDynamics, y0: &Vector2<f64>) -> f64 {
     match dynamics {
-        LatentDynamics::UnitSpeed => y0.norm(),
-        LatentDynamics::Exponential { .. } => f64::INFINITY,
+        LatentDynamics::UnitSpeed { core_radius: 0.0 } => y0.norm(),
+        // The exponential decays (in the core, or everywhere) reach the origin only in the limit.
+        LatentDynamics::UnitSpeed { .. } | LatentDynamics::Exponential { .. } => f64::INFINITY,
     }
 }
 
 /// The latent certificate in latent coordinates: [`ValueFunction`] of y0 for the latent flow
 /// (the segment [y0, 0]), V(y0) = dist(segment, y_c) - r_y. The horizon is exact, ||y0||, for
-/// the unit-speed decay (infinite for the exponential one, whose path is the same segment).
+/// the unit-speed decay without a core (infinite with a core or for the exponential decay,
+/// whose path is the same segment).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct LatentCertificate {
     /// The latent disc.
@@ -301,7 +314,7 @@ impl ValueFunction<2> for LatentCertificate {
 /// let layer = CouplingParameters { rotation: 0.3, updates: 1, frequencies: vec![2.0], phases: vec![0.5], weights: vec![0.05], slope: 0.1 };
 /// let ds = LatentDs::new(LatentDsParameters {
 ///     bijection: BijectionParameters { attractor: vec![0.0, 0.0], scale: 1.0, layers: vec![layer], latent_scales: vec![1.0, 1.0] },
-///     dynamics: LatentDynamics::UnitSpeed,
+///     dynamics: LatentDynamics::UnitSpeed { core_radius: 0.0 },
 /// })?;
 /// let obstacle = Ball::new(Vector2::new(1.0, 0.0), 0.2)?;
 /// let v = LatentValue::new(ds, obstacle, &LatentObstacleSettings::default())?;

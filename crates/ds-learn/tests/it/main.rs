@@ -17,6 +17,7 @@ use reach_value::{Horizon, HorizonRule, RolloutSettings, RolloutValue, ValueFunc
 use std::path::PathBuf;
 
 mod bad_input;
+mod latent;
 mod node;
 
 fn data_dir() -> PathBuf {

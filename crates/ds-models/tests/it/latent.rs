@@ -63,7 +63,7 @@ fn psi_and_its_inverse_agree_to_1e_10_on_10000_points() {
 #[test]
 fn jacobians_match_central_differences() {
     let psi = Bijection::new(random_parameters(3)).unwrap();
-    let ds = ds(LatentDynamics::UnitSpeed);
+    let ds = ds(LatentDynamics::UnitSpeed { core_radius: 0.0 });
     let exp = self::ds(LatentDynamics::Exponential { rate: 0.7 });
     let mut rng = SmallRng::seed_from_u64(5);
     let h = 1e-6;
@@ -91,7 +91,22 @@ fn jacobians_match_central_differences() {
 
 #[test]
 fn velocity_is_the_pulled_back_latent_flow_and_the_closed_form_flow_solves_it() {
-    let ds = ds(LatentDynamics::UnitSpeed);
+    let cored = ds(LatentDynamics::UnitSpeed { core_radius: 0.4 });
+    let mut rng = SmallRng::seed_from_u64(16);
+    for _ in 0..200 {
+        let x = random_state(&mut rng);
+        let tau = rng.random_range(0.0..4.0);
+        let d = (cored.flow(&x, tau + 1e-7) - cored.flow(&x, tau - 1e-7)) / 2e-7;
+        let f = cored.velocity(&cored.flow(&x, tau));
+        assert!((d - f).norm() < 1e-5 * (1.0 + f.norm()), "{d} {f}");
+    }
+    let states: Vec<_> = (0..500).map(|_| 0.01 * random_state(&mut rng)).collect();
+    cored.certificate().check_samples(&cored, &states).unwrap();
+    assert!(cored
+        .jacobian(cored.attractor())
+        .iter()
+        .all(|v| v.is_finite()));
+    let ds = ds(LatentDynamics::UnitSpeed { core_radius: 0.0 });
     let psi = ds.bijection();
     let mut rng = SmallRng::seed_from_u64(6);
     for _ in 0..200 {
@@ -113,7 +128,7 @@ fn velocity_is_the_pulled_back_latent_flow_and_the_closed_form_flow_solves_it() 
 #[test]
 fn certificate_inequalities_hold() {
     for dynamics in [
-        LatentDynamics::UnitSpeed,
+        LatentDynamics::UnitSpeed { core_radius: 0.0 },
         LatentDynamics::Exponential { rate: 0.7 },
     ] {
         let ds = ds(dynamics);
@@ -198,7 +213,7 @@ fn bad_weights_are_typed_errors() {
         Err(Error::NotPositive { .. })
     ));
     // A non-finite state gives NaN, never a finite velocity.
-    let ds = ds(LatentDynamics::UnitSpeed);
+    let ds = ds(LatentDynamics::UnitSpeed { core_radius: 0.0 });
     assert!(ds
         .velocity(&Vector2::new(f64::NAN, 0.0))
         .iter()
@@ -209,7 +224,7 @@ fn bad_weights_are_typed_errors() {
 fn weights_round_trip_through_json_and_corrupt_json_is_an_error() {
     let p = LatentDsParameters {
         bijection: random_parameters(1),
-        dynamics: LatentDynamics::UnitSpeed,
+        dynamics: LatentDynamics::UnitSpeed { core_radius: 0.0 },
     };
     let text = serde_json::to_string(&p).unwrap();
     let back: LatentDsParameters = serde_json::from_str(&text).unwrap();

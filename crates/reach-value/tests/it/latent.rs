@@ -47,7 +47,7 @@ fn obstacle() -> Ball<2> {
 
 fn value(seed: u64) -> LatentValue {
     LatentValue::new(
-        ds(seed, LatentDynamics::UnitSpeed),
+        ds(seed, LatentDynamics::UnitSpeed { core_radius: 0.0 }),
         obstacle(),
         &LatentObstacleSettings::default(),
     )
@@ -270,7 +270,7 @@ fn bad_input_is_a_typed_error() {
         v.evaluate(&Vector2::new(f64::NAN, 0.0)),
         Err(Error::NotFinite { .. })
     ));
-    let ds = ds(3, LatentDynamics::UnitSpeed);
+    let ds = ds(3, LatentDynamics::UnitSpeed { core_radius: 0.0 });
     assert!(matches!(
         LatentValue::new(
             ds.clone(),
