@@ -4,6 +4,7 @@
 
 mod contour;
 mod figures;
+mod latent;
 mod learn;
 mod liveness;
 mod options;
@@ -27,8 +28,8 @@ use std::time::Instant;
 const REPRODUCE_USAGE: &str =
     "  reproduce-paper [--only <id>] [--out <dir>] [--data-dir <dir>] [--retrain]
       Regenerate the paper's figures and tables (default output: docs/paper/).
-      Ids: spiral-landscape, table1, headon, main-a, main-b, main-c (main-b and main-c
-      need LASA: DSREACH_DATA_DIR, the cache, or a first-use download; without it the
+      Ids: spiral-landscape, table1, headon, main-a, main-b, main-c, main-de (main-b, main-c
+      and main-de need LASA: DSREACH_DATA_DIR, the cache, or a first-use download; without it the
       full run skips them with a message, and --only main-b or main-c fails). main-b loads
       the Neural ODE and value-network weights from fixtures/models/; --retrain trains
       them afresh (and writes them next to the figure). Each output's files are replaced
@@ -43,9 +44,10 @@ const OTHER_USAGE: &str = "  tidy
 /// The usage text of every command.
 fn usage() -> String {
     format!(
-        "usage: cargo xtask <command> [options]\n\ncommands:\n{REPRODUCE_USAGE}\n{}\n{}\n{}\n{OTHER_USAGE}",
+        "usage: cargo xtask <command> [options]\n\ncommands:\n{REPRODUCE_USAGE}\n{}\n{}\n{}\n{}\n{OTHER_USAGE}",
         learn::USAGE,
         train::USAGE,
+        latent::USAGE,
         liveness::USAGE
     )
 }
@@ -110,6 +112,8 @@ fn run(args: &[String]) -> Result<()> {
         "reproduce-paper" => reproduce_paper(rest),
         "fit-lpvds" => learn::fit_lpvds_command(rest),
         "train-node" => train::train_node_command(rest),
+        "train-latent" => latent::train_latent_command(rest),
+        "compare-lasa" => latent::compare_lasa_command(rest),
         "liveness" => liveness::liveness_command(rest),
         "tidy" => {
             let mut opts = Options::new(rest, OTHER_USAGE);

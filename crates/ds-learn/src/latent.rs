@@ -45,7 +45,7 @@ impl Default for LatentSettings {
             features: 16,
             frequency_scale: 2.0,
             dynamics: LatentDynamics::UnitSpeed { core_radius: 0.02 },
-            iterations: 2000,
+            iterations: 1000,
             learning_rate: 1e-2,
             stride: 10,
             seed: 7,

@@ -4,6 +4,7 @@ mod headon;
 mod main_a;
 pub mod main_b;
 mod main_c;
+mod main_de;
 mod scenario;
 mod spiral_landscape;
 mod table1;
@@ -143,6 +144,17 @@ pub fn all() -> Vec<Output> {
             title: "Fig. main (c): LPV-DS learned on LASA JShape, rollout V (needs the dataset)",
             files: &["main_c.png", "main_c.svg"],
             make: main_c::make,
+        },
+        Output {
+            id: "main-de",
+            title: "Fig. main (d)-(e): latent-space DS learned on LASA JShape, latent and task space (needs the dataset)",
+            files: &[
+                "main_de.png",
+                "main_de.svg",
+                // With --retrain only.
+                "main_de_latent.json",
+            ],
+            make: main_de::make,
         },
     ]
 }
