@@ -205,7 +205,8 @@ impl LatentCircle {
     /// gradient t* (t* y0 - y_c) / ||t* y0 - y_c|| (envelope theorem; it covers the ends: 0 at
     /// t* = 0, (y0 - y_c) / ||y0 - y_c|| at t* = 1; docs/math.md, "Latent certificate"). Exactly
     /// head-on (the segment through the centre) the gradient is t* times ŷ0 rotated +90 degrees
-    /// (the rule of "Ties and head-on"). Returns (V, grad V, t*, head_on).
+    /// (the rule of "Ties and head-on"). V is lowered by a rounding margin of 1e-12 ||y0||.
+    /// Returns (V, grad V, t*, head_on).
     #[inline]
     pub fn value(&self, y0: &Vector2<f64>) -> (f64, Vector2<f64>, f64, bool) {
         let r2 = y0.norm_squared();
@@ -216,11 +217,15 @@ impl LatentCircle {
         };
         let e = t * y0 - self.centre;
         let d = e.norm();
+        // The radius covers the rounding of psi on the obstacle's side; this covers it on the
+        // start's side (psi(x0), t* y0 and the norm each round relative to ||y0||): V errs
+        // unsafe by at most 1e-12 ||y0||, never safe (docs/math.md, "Latent certificate").
+        let rounding = 1e-12 * r2.sqrt();
         if d > 0.0 {
-            (d - self.radius, e * (t / d), t, false)
+            (d - self.radius - rounding, e * (t / d), t, false)
         } else {
             let n = Vector2::new(-y0.y, y0.x) / r2.sqrt();
-            (-self.radius, n * t, t, true)
+            (-self.radius - rounding, n * t, t, true)
         }
     }
 }
