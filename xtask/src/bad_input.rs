@@ -136,7 +136,7 @@ const CASES: &[(&[&str], Expect)] = {
         (&["train-node", "JShape"], Usage("error: unexpected argument `JShape`", "train-node [--shape")),
         (&["reproduce-paper", "--bogus"], Usage("error: unknown option `--bogus`", "reproduce-paper [--only")),
         (&["reproduce-paper", "--only"], Exact("error: --only: missing value")),
-        (&["reproduce-paper", "--only", "nope", "--out", "{dir}/new"], Exact("error: --only: unknown output id `nope`; known: spiral-landscape, table1, headon, main-a, main-b, main-c")),
+        (&["reproduce-paper", "--only", "nope", "--out", "{dir}/new"], Exact("error: --only: unknown output id `nope`; known: spiral-landscape, table1, headon, main-a, main-b, main-c, main-de")),
         (&["tidy", "extra"], Usage("error: unexpected argument `extra`", "tidy")),
         // The liveness benchmark: flags checked before any run.
         (&["liveness", "--runs-per-family", "0"], Exact("error: --runs-per-family: expected an integer from 1 to 10000000, found `0`")),

@@ -238,6 +238,8 @@ mod tests {
     }
 
     /// Chained segments of a circle's level set form one closed polyline through every segment.
+    /// The radius 1.03 puts no grid node (multiples of 0.1) on the circle: a node exactly on the
+    /// level set is a degenerate marching-squares case, not what this test is about.
     #[test]
     fn chain_joins_the_segments_of_a_closed_contour() {
         let n = 41;
@@ -250,7 +252,7 @@ mod tests {
             ny: n,
         };
         let values: Vec<f64> = (0..n * n)
-            .map(|k| g.node(k % n, k / n).norm() - 1.0)
+            .map(|k| g.node(k % n, k / n).norm() - 1.03)
             .collect();
         let segments = crate::contour::level_set(&g, &values, 0.0);
         let lines = chain(&segments, (1e-9, 1e-9));
