@@ -66,4 +66,10 @@ pub enum Error {
         /// What is there instead: "is a file, not a folder" or "does not exist".
         problem: &'static str,
     },
+    /// A file tests or examples need is not in the data folder (see [`crate::test_data`]).
+    #[error("{path} not found (set DSREACH_DATA_DIR to the data folder)")]
+    MissingFile {
+        /// The path looked for.
+        path: PathBuf,
+    },
 }

@@ -21,6 +21,9 @@
 //! MAT decompression stops at [`MAX_DECOMPRESSED_BYTES`]. Any malformed file is
 //! [`Error::Corrupt`] naming the file and the defect in one line; nothing panics or prints.
 //!
+//! [`test_data`] is the one rule for tests that need these files (skip with a message naming
+//! `DSREACH_DATA_DIR`, or fail under `DSREACH_REQUIRE_DATA=1`).
+//!
 //! Invariant: this crate (with franka-bridge) is the only one that does file or network I/O.
 //!
 //! # Examples
@@ -39,6 +42,7 @@ mod lasa;
 mod mat5;
 mod npy;
 mod source;
+pub mod test_data;
 
 /// The largest dataset file read or downloaded (64 MiB; the largest known file, a CLFD task, is
 /// about 0.5 MB): a larger file is [`Error::TooLarge`] before anything is read into memory.

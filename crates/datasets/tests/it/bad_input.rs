@@ -183,14 +183,6 @@ fn lasa(m: Mat, demos: &[Demo], dt: f64, compress: bool) -> Vec<u8> {
 
 const LE: Mat = Mat { big: false };
 
-fn data_dir() -> PathBuf {
-    std::env::var_os("DSREACH_DATA_DIR")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| {
-            PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data"))
-        })
-}
-
 /// The message is one line, without escape codes, and names the file.
 fn assert_clean(err: &Error, file: &str) {
     let text = err.to_string();
@@ -238,7 +230,12 @@ fn forged_lasa_files_read_back_exactly() {
 
 #[test]
 fn malformed_lasa_files_are_corrupt_with_one_line_naming_the_defect() {
-    let real = std::fs::read(data_dir().join("lasa/JShape.mat")).unwrap();
+    // The cases cut from the real file run only where it is available (datasets::test_data).
+    let real = datasets::test_data::or_skip(
+        datasets::test_data::source().fetch(Dataset::Lasa, "JShape.mat"),
+    )
+    .unwrap()
+    .map(|(bytes, _)| bytes);
     let m = LE;
     let ok = demo(4);
     let with = |d: Demo| lasa(m, &[d], 0.1, false);
@@ -270,7 +267,6 @@ fn malformed_lasa_files_are_corrupt_with_one_line_naming_the_defect() {
     );
     let dt = m.double("dt", &[1, 1], &[0.1]);
     let cells = [demo_struct(m, &ok)];
-    let header_only = real[..128].to_vec();
     let mut hdf5 = vec![0u8; 600];
     hdf5[512..516].copy_from_slice(b"\x89HDF");
     let mut version = with(ok.clone());
@@ -317,32 +313,12 @@ fn malformed_lasa_files_are_corrupt_with_one_line_naming_the_defect() {
             ],
         )],
     );
-    let cases: Vec<(&str, Vec<u8>, &str)> = vec![
+    let mut cases: Vec<(&str, Vec<u8>, &str)> = vec![
         ("empty file", vec![], "shorter than the 128-byte MAT header"),
         (
             "text",
             b"not a mat file at all".to_vec(),
             "shorter than the 128-byte",
-        ),
-        (
-            "header only (128 bytes)",
-            header_only,
-            "no variable `demos` (the file holds: nothing)",
-        ),
-        (
-            "real file without demos",
-            real[..179].to_vec(),
-            "no variable `demos` (the file holds: dt)",
-        ),
-        (
-            "real file cut at 200 bytes",
-            real[..200].to_vec(),
-            "declares 344522 bytes, only 13 follow",
-        ),
-        (
-            "real file cut in half",
-            real[..real.len() / 2].to_vec(),
-            "only",
         ),
         ("HDF5 (v7.3)", hdf5, "HDF5"),
         ("wrong version", version, "MAT version 0x0200"),
@@ -470,6 +446,30 @@ fn malformed_lasa_files_are_corrupt_with_one_line_naming_the_defect() {
             "holds data type 9",
         ),
     ];
+    if let Some(real) = &real {
+        cases.extend([
+            (
+                "header only (128 bytes)",
+                real[..128].to_vec(),
+                "no variable `demos` (the file holds: nothing)",
+            ),
+            (
+                "real file without demos",
+                real[..179].to_vec(),
+                "no variable `demos` (the file holds: dt)",
+            ),
+            (
+                "real file cut at 200 bytes",
+                real[..200].to_vec(),
+                "declares 344522 bytes, only 13 follow",
+            ),
+            (
+                "real file cut in half",
+                real[..real.len() / 2].to_vec(),
+                "only",
+            ),
+        ]);
+    }
     for (name, bytes, expected) in cases {
         let file = format!("{}.mat", name.replace(' ', "_"));
         let reason = corrupt_reason(parse_lasa(&bytes, &file), &file);

@@ -1,36 +1,28 @@
 //! Integration tests of datasets on the real files (the folder named by DSREACH_DATA_DIR, which
-//! .ci/run points at ../shared/data), of the download path against a loopback HTTP server, and
+//! .ci/run points at ../shared/data, or the cache; skipped without them unless
+//! DSREACH_REQUIRE_DATA=1), of the download path against a loopback HTTP server, and
 //! (`bad_input`) of forged and malformed files.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use datasets::{
-    load_clfd, load_lasa, parse_clfd, parse_lasa, Checksum, Dataset, Error, Source, CLFD_TASKS,
-    LASA_SHAPES,
+    load_clfd, load_lasa, parse_clfd, parse_lasa, test_data, Checksum, Dataset, Error, Source,
+    CLFD_TASKS, LASA_SHAPES,
 };
 use std::io::{BufRead, BufReader, Write};
 use std::net::TcpListener;
 use std::path::PathBuf;
 
-/// The dataset folder: DSREACH_DATA_DIR, else the workspace's ../shared/data.
-fn data_dir() -> PathBuf {
-    std::env::var_os("DSREACH_DATA_DIR")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| {
-            PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data"))
-        })
+/// The real files: the data folder or the cache, never a download (`datasets::test_data`).
+fn local() -> Source {
+    test_data::source()
 }
 
-fn local() -> Source {
-    let dir = data_dir();
-    assert!(
-        dir.join("lasa").is_dir(),
-        "no dataset folder at {} (set DSREACH_DATA_DIR)",
-        dir.display()
-    );
-    Source {
-        allow_download: false,
-        ..Source::from_env().with_data_dir(dir)
-    }
+/// A real file's bytes, or `None` when the data is missing (skipped with one line, unless
+/// DSREACH_REQUIRE_DATA=1, which fails).
+fn real(dataset: Dataset, file: &str) -> Option<Vec<u8>> {
+    test_data::or_skip(local().fetch(dataset, file))
+        .unwrap()
+        .map(|(bytes, _)| bytes)
 }
 
 fn temp(name: &str) -> PathBuf {
@@ -44,7 +36,9 @@ fn temp(name: &str) -> PathBuf {
 fn every_lasa_shape_reads_in_si_units() {
     let source = local();
     for name in LASA_SHAPES {
-        let shape = load_lasa(name, &source).unwrap();
+        let Some(shape) = test_data::or_skip(load_lasa(name, &source)).unwrap() else {
+            return;
+        };
         assert_eq!(shape.provenance.checksum, Checksum::Verified, "{name}");
         assert!(!shape.provenance.downloaded);
         assert!(shape.dt > 0.0);
@@ -86,7 +80,10 @@ fn every_lasa_shape_reads_in_si_units() {
 fn every_clfd_task_reads_as_unit_quaternions_in_metres() {
     let source = local();
     for task in CLFD_TASKS {
-        let (demos, provenance) = load_clfd(task, &source).unwrap();
+        let Some((demos, provenance)) = test_data::or_skip(load_clfd(task, &source)).unwrap()
+        else {
+            return;
+        };
         assert_eq!(provenance.checksum, Checksum::Verified);
         assert_eq!(demos.len(), 9);
         for d in &demos {
@@ -114,7 +111,9 @@ fn unknown_names_and_corrupt_files_are_typed_errors() {
         load_clfd("juggling", &source),
         Err(Error::UnknownName { .. })
     ));
-    let real = std::fs::read(data_dir().join("lasa/JShape.mat")).unwrap();
+    let Some(real) = real(Dataset::Lasa, "JShape.mat") else {
+        return;
+    };
     for bad in [
         &b"not a mat file at all"[..],
         &real[..real.len() / 2],
@@ -126,7 +125,9 @@ fn unknown_names_and_corrupt_files_are_typed_errors() {
             Err(Error::Corrupt { .. })
         ));
     }
-    let npy = std::fs::read(data_dir().join("clfd/pouring.npy")).unwrap();
+    let Some(npy) = self::real(Dataset::Clfd, "pouring.npy") else {
+        return;
+    };
     for bad in [&b"\x93NUMPY garbage"[..], &npy[..npy.len() / 3], &[][..]] {
         assert!(matches!(
             parse_clfd(bad, "bad.npy"),
@@ -186,7 +187,9 @@ fn serve(
 
 #[test]
 fn first_use_download_from_a_loopback_server_then_the_cache() {
-    let angle = std::fs::read(data_dir().join("lasa/Angle.mat")).unwrap();
+    let Some(angle) = real(Dataset::Lasa, "Angle.mat") else {
+        return;
+    };
     let (url, server) = serve(vec![("Angle.mat".into(), angle.clone())], 1);
     let cache = temp("cache");
     let source = Source {
