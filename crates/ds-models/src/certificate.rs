@@ -257,6 +257,53 @@ impl<const N: usize> StabilityCertificate<N> {
         Ok(())
     }
 
+    /// A quadratic certificate V_L(x) = (x - x*)^T P (x - x*) for a DS without a closed-form
+    /// check (a new nonlinear DS), with the tightest decay rate the sampled states allow:
+    /// alpha_L = min over the states x != x* of -grad V_L(x) . f(x) / V_L(x) (Eq. stability).
+    /// P = I gives V_L = ||x - x*||^2. `velocity` is the DS's f, so that the certificate can be
+    /// built before the DS that carries it.
+    ///
+    /// Like [`StabilityCertificate::check_samples`], the decrease is checked at the states only,
+    /// not proven between them: sample the region the DS is used in densely
+    /// ([`crate::sample_grid`]). Errors: P as [`StabilityCertificate::new`];
+    /// [`Error::CertificateViolated`] (worst: the largest grad V_L . f / V_L) where V_L does not
+    /// decrease at some state; [`Error::NotFinite`] for a non-finite f; [`Error::NoSamples`]
+    /// when no state differs from x*.
+    pub fn quadratic_from_samples(
+        attractor: SVector<f64, N>,
+        lyapunov_matrix: SMatrix<f64, N, N>,
+        velocity: impl Fn(&SVector<f64, N>) -> SVector<f64, N>,
+        states: &[SVector<f64, N>],
+    ) -> Result<Self, Error> {
+        // Validates P and the attractor (the rate is replaced below).
+        let unit = Self::new(attractor, lyapunov_matrix, 1.0)?;
+        let mut rate = f64::INFINITY;
+        for x in states {
+            let (v, g) = unit.lyapunov_and_gradient(x);
+            if v <= 0.0 {
+                continue; // x = x*
+            }
+            let f = velocity(x);
+            let ratio = -g.dot(&f) / v;
+            if !ratio.is_finite() {
+                return Err(Error::NotFinite {
+                    what: "velocity at a sampled state",
+                });
+            }
+            rate = rate.min(ratio);
+        }
+        if rate == f64::INFINITY {
+            return Err(Error::NoSamples);
+        }
+        if rate <= 0.0 {
+            return Err(Error::CertificateViolated { worst: -rate });
+        }
+        Ok(Self {
+            decay_rate: rate,
+            ..unit
+        })
+    }
+
     /// V_L(x); (x - x*)^T P (x - x*) for the quadratic form.
     #[inline]
     pub fn lyapunov(&self, x: &SVector<f64, N>) -> f64 {
@@ -382,4 +429,49 @@ fn solve_lyapunov<const N: usize>(
     let vec_p = k.lu().solve(&rhs).ok_or(Error::SingularLyapunovEquation)?;
     let p = SMatrix::<f64, N, N>::from_iterator(vec_p.iter().copied());
     Ok(0.5 * (p + p.transpose()))
+}
+
+/// The most states [`sample_grid`] makes (2^20).
+pub const MAX_SAMPLE_STATES: usize = 1 << 20;
+
+/// The per_axis^N states of a regular grid over the box centre +- half_width (both ends included
+/// on every axis), for [`StabilityCertificate::quadratic_from_samples`] and
+/// [`StabilityCertificate::check_samples`]. `half_width` finite and > 0, `per_axis` >= 2 and
+/// per_axis^N <= [`MAX_SAMPLE_STATES`] ([`Error::TooManySamples`]). Construction-time only:
+/// allocates.
+pub fn sample_grid<const N: usize>(
+    centre: &SVector<f64, N>,
+    half_width: f64,
+    per_axis: usize,
+) -> Result<Vec<SVector<f64, N>>, Error> {
+    check_finite_matrix("grid centre", centre)?;
+    crate::check_positive(&[("grid half width", half_width)])?;
+    let too_many = Error::TooManySamples {
+        per_axis,
+        dimension: N,
+        limit: MAX_SAMPLE_STATES,
+    };
+    if per_axis < 2 {
+        return Err(Error::NotPositive {
+            what: "grid states per axis beyond one",
+            value: per_axis as f64 - 1.0,
+        });
+    }
+    let count = (0..N).try_fold(1usize, |n, _| {
+        n.checked_mul(per_axis).filter(|&n| n <= MAX_SAMPLE_STATES)
+    });
+    let Some(count) = count else {
+        return Err(too_many);
+    };
+    let spacing = 2.0 * half_width / (per_axis - 1) as f64;
+    Ok((0..count)
+        .map(|index| {
+            let mut rest = index;
+            SVector::<f64, N>::from_fn(|i, _| {
+                let k = rest % per_axis;
+                rest /= per_axis;
+                centre[i] - half_width + spacing * k as f64
+            })
+        })
+        .collect())
 }

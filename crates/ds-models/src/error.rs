@@ -115,4 +115,19 @@ pub enum Error {
     /// The Lyapunov equation A^T P + P A = -Q has no unique solution.
     #[error("the Lyapunov equation A^T P + P A = -Q is singular for this A")]
     SingularLyapunovEquation,
+    /// A certificate cannot be derived from samples without a state away from the attractor.
+    #[error("no sampled state away from the attractor to derive the certificate on")]
+    NoSamples,
+    /// A sample grid would hold more states than [`crate::MAX_SAMPLE_STATES`].
+    #[error(
+        "a grid of {per_axis} states per axis in {dimension} dimensions exceeds {limit} states"
+    )]
+    TooManySamples {
+        /// States per axis asked for.
+        per_axis: usize,
+        /// The state dimension N.
+        dimension: usize,
+        /// [`crate::MAX_SAMPLE_STATES`].
+        limit: usize,
+    },
 }

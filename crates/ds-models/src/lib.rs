@@ -22,7 +22,7 @@
 //! use ds_models::{DynamicalSystem, Flow, SpiralDs, SpiralSettings};
 //! use nalgebra::Vector2;
 //!
-//! let ds = SpiralDs::new(SpiralSettings { decay_rate: 0.5, angular_rate: 2.0, attractor: Vector2::zeros() })?;
+//! let ds = SpiralDs::new(SpiralSettings::default().with_decay_rate(0.5).with_angular_rate(2.0))?;
 //! let x = Vector2::new(1.0, 0.0);
 //! // The closed-form flow agrees with the velocity field at tau = 0.
 //! let dt = 1e-6;
@@ -34,14 +34,16 @@
 
 mod certificate;
 mod error;
+mod jacobian;
 pub mod latent;
 mod linear;
 mod lpv;
 pub mod neural;
 mod spiral;
 
-pub use certificate::{LyapunovFunction, StabilityCertificate};
+pub use certificate::{sample_grid, LyapunovFunction, StabilityCertificate, MAX_SAMPLE_STATES};
 pub use error::Error;
+pub use jacobian::{finite_difference_jacobian, forward_jacobian, FINITE_DIFFERENCE_STEP};
 pub use latent::{LatentDs, LatentDsParameters};
 pub use linear::{matrix_exponential, LinearDs};
 pub use lpv::{LpvDs, LpvDsParameters};
@@ -60,7 +62,16 @@ pub trait DynamicalSystem<const N: usize>: Send + Sync {
     /// f(x), the commanded velocity (state units per second).
     fn velocity(&self, x: &SVector<f64, N>) -> SVector<f64, N>;
     /// J_f(x) = d f / dx, used by the variational equation dS/dt = J_f S of rollout values.
-    fn jacobian(&self, x: &SVector<f64, N>) -> SMatrix<f64, N, N>;
+    ///
+    /// The default is a central finite difference of [`DynamicalSystem::velocity`]
+    /// ([`finite_difference_jacobian`]: 2N evaluations of f, about 1e-10 relative error for a
+    /// smooth f of unit scale; docs/math.md, "Jacobians of a new DS"), so a new DS needs only
+    /// `velocity`, `attractor` and `certificate`. Override it with the analytic J_f, or with
+    /// [`forward_jacobian`] for a field written over [`neural::Real`], where the rollout's
+    /// sensitivity (and so grad V) must be exact.
+    fn jacobian(&self, x: &SVector<f64, N>) -> SMatrix<f64, N, N> {
+        finite_difference_jacobian(|y| self.velocity(y), x)
+    }
     /// The attractor x*, the single equilibrium (Assumption 1).
     fn attractor(&self) -> &SVector<f64, N>;
     /// The exponential-stability certificate (Eq. stability), checked when the DS was built.
@@ -141,7 +152,105 @@ impl<const N: usize, T: DynamicalSystem<N> + ?Sized> DynamicalSystem<N> for &T {
     }
 }
 
+impl<const N: usize, T: DynamicalSystem<N> + ?Sized> DynamicalSystem<N> for Box<T> {
+    fn velocity(&self, x: &SVector<f64, N>) -> SVector<f64, N> {
+        (**self).velocity(x)
+    }
+    fn jacobian(&self, x: &SVector<f64, N>) -> SMatrix<f64, N, N> {
+        (**self).jacobian(x)
+    }
+    fn attractor(&self) -> &SVector<f64, N> {
+        (**self).attractor()
+    }
+    fn certificate(&self) -> &StabilityCertificate<N> {
+        (**self).certificate()
+    }
+    fn velocity_and_jacobian(&self, x: &SVector<f64, N>) -> (SVector<f64, N>, SMatrix<f64, N, N>) {
+        (**self).velocity_and_jacobian(x)
+    }
+}
+
+impl<const N: usize, T: DynamicalSystem<N> + ?Sized> DynamicalSystem<N> for std::sync::Arc<T> {
+    fn velocity(&self, x: &SVector<f64, N>) -> SVector<f64, N> {
+        (**self).velocity(x)
+    }
+    fn jacobian(&self, x: &SVector<f64, N>) -> SMatrix<f64, N, N> {
+        (**self).jacobian(x)
+    }
+    fn attractor(&self) -> &SVector<f64, N> {
+        (**self).attractor()
+    }
+    fn certificate(&self) -> &StabilityCertificate<N> {
+        (**self).certificate()
+    }
+    fn velocity_and_jacobian(&self, x: &SVector<f64, N>) -> (SVector<f64, N>, SMatrix<f64, N, N>) {
+        (**self).velocity_and_jacobian(x)
+    }
+}
+
 impl<const N: usize, T: Flow<N> + ?Sized> Flow<N> for &T {
+    fn flow(&self, x: &SVector<f64, N>, tau: f64) -> SVector<f64, N> {
+        (**self).flow(x, tau)
+    }
+    fn sensitivity(&self, x: &SVector<f64, N>, tau: f64) -> SMatrix<f64, N, N> {
+        (**self).sensitivity(x, tau)
+    }
+    fn flow_and_sensitivity(
+        &self,
+        x: &SVector<f64, N>,
+        tau: f64,
+    ) -> (SVector<f64, N>, SMatrix<f64, N, N>) {
+        (**self).flow_and_sensitivity(x, tau)
+    }
+    fn window(&self, y: &SVector<f64, N>, width: f64) -> FlowWindow {
+        (**self).window(y, width)
+    }
+    fn time_scale(&self) -> f64 {
+        (**self).time_scale()
+    }
+    fn sample_flow(
+        &self,
+        x: &SVector<f64, N>,
+        step: f64,
+        count: usize,
+        visit: &mut dyn FnMut(usize, &SVector<f64, N>) -> ControlFlow<()>,
+    ) {
+        (**self).sample_flow(x, step, count, visit)
+    }
+}
+
+impl<const N: usize, T: Flow<N> + ?Sized> Flow<N> for Box<T> {
+    fn flow(&self, x: &SVector<f64, N>, tau: f64) -> SVector<f64, N> {
+        (**self).flow(x, tau)
+    }
+    fn sensitivity(&self, x: &SVector<f64, N>, tau: f64) -> SMatrix<f64, N, N> {
+        (**self).sensitivity(x, tau)
+    }
+    fn flow_and_sensitivity(
+        &self,
+        x: &SVector<f64, N>,
+        tau: f64,
+    ) -> (SVector<f64, N>, SMatrix<f64, N, N>) {
+        (**self).flow_and_sensitivity(x, tau)
+    }
+    fn window(&self, y: &SVector<f64, N>, width: f64) -> FlowWindow {
+        (**self).window(y, width)
+    }
+    fn time_scale(&self) -> f64 {
+        (**self).time_scale()
+    }
+    fn sample_flow(
+        &self,
+        x: &SVector<f64, N>,
+        step: f64,
+        count: usize,
+        visit: &mut dyn FnMut(usize, &SVector<f64, N>) -> ControlFlow<()>,
+    ) {
+        (**self).sample_flow(x, step, count, visit)
+    }
+}
+
+impl<const N: usize, T: Flow<N> + ?Sized> Flow<N> for std::sync::Arc<T> {
     fn flow(&self, x: &SVector<f64, N>, tau: f64) -> SVector<f64, N> {
         (**self).flow(x, tau)
     }

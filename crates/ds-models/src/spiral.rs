@@ -6,6 +6,7 @@ use std::ops::ControlFlow;
 
 /// Settings of [`SpiralDs`].
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[non_exhaustive]
 pub struct SpiralSettings {
     /// sigma > 0: radial decay rate (1/s).
     pub decay_rate: f64,
@@ -13,6 +14,35 @@ pub struct SpiralSettings {
     pub angular_rate: f64,
     /// x*: the attractor.
     pub attractor: Vector2<f64>,
+}
+
+impl Default for SpiralSettings {
+    /// The spiral of the paper's analytical figures: sigma = 0.5 1/s, omega = 2 rad/s, x* = 0.
+    fn default() -> Self {
+        Self {
+            decay_rate: 0.5,
+            angular_rate: 2.0,
+            attractor: Vector2::zeros(),
+        }
+    }
+}
+
+impl SpiralSettings {
+    /// These settings with [`SpiralSettings::decay_rate`] set to `decay_rate`.
+    pub fn with_decay_rate(mut self, decay_rate: f64) -> Self {
+        self.decay_rate = decay_rate;
+        self
+    }
+    /// These settings with [`SpiralSettings::angular_rate`] set to `angular_rate`.
+    pub fn with_angular_rate(mut self, angular_rate: f64) -> Self {
+        self.angular_rate = angular_rate;
+        self
+    }
+    /// These settings with [`SpiralSettings::attractor`] set to `attractor`.
+    pub fn with_attractor(mut self, attractor: Vector2<f64>) -> Self {
+        self.attractor = attractor;
+        self
+    }
 }
 
 /// The spiral x_dot = A (x - x*), A = [[-sigma, omega], [-omega, -sigma]], with the closed-form flow

@@ -149,11 +149,12 @@ fn window_holds<const N: usize>(ds: &dyn Flow<N>, y: &nalgebra::SVector<f64, N>,
 #[test]
 fn flow_windows_bound_the_flow() {
     let mut rng = SmallRng::seed_from_u64(8);
-    let spiral = SpiralDs::new(SpiralSettings {
-        decay_rate: 0.05,
-        angular_rate: 5.0,
-        attractor: Vector2::new(0.3, -0.2),
-    })
+    let spiral = SpiralDs::new(
+        SpiralSettings::default()
+            .with_decay_rate(0.05)
+            .with_angular_rate(5.0)
+            .with_attractor(Vector2::new(0.3, -0.2)),
+    )
     .unwrap();
     let skewed = LinearDs::new(
         Matrix2::new(5.5, 3.8, -9.5, -6.3), // eigenvalues about -0.4 +- 0.8 i, ||A|| about 14
@@ -220,11 +221,7 @@ proptest! {
         let finite_in = a.is_finite() && b.is_finite();
         let lpv = LpvDs::new(parameters()).unwrap();
         let node = StableNode::new(fixture::<StableNodeParameters>("node_jshape.json")).unwrap();
-        let spiral = SpiralDs::new(SpiralSettings {
-            decay_rate: 0.5,
-            angular_rate: 2.0,
-            attractor: Vector2::zeros(),
-        })
+        let spiral = SpiralDs::new(SpiralSettings::default().with_decay_rate(0.5).with_angular_rate(2.0).with_attractor(Vector2::zeros()))
         .unwrap();
         let systems: [&dyn DynamicalSystem<2>; 3] = [&lpv, &node, &spiral];
         for ds in systems {

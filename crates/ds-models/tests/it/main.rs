@@ -6,6 +6,7 @@ mod bad_input;
 mod latent;
 mod lpv;
 mod neural;
+mod new_ds;
 
 use ds_models::{
     matrix_exponential, DynamicalSystem, Error, Flow, LinearDs, SpiralDs, SpiralSettings,
@@ -20,11 +21,12 @@ fn non_normal() -> LinearDs<2> {
 }
 
 fn spiral() -> SpiralDs {
-    SpiralDs::new(SpiralSettings {
-        decay_rate: 0.3,
-        angular_rate: 1.7,
-        attractor: Vector2::new(1.0, 2.0),
-    })
+    SpiralDs::new(
+        SpiralSettings::default()
+            .with_decay_rate(0.3)
+            .with_angular_rate(1.7)
+            .with_attractor(Vector2::new(1.0, 2.0)),
+    )
     .unwrap()
 }
 
@@ -210,11 +212,12 @@ fn constructors_reject_bad_input() {
         Err(Error::AttractorMismatch { .. })
     ));
     let bad = |s: f64, w: f64| {
-        SpiralDs::new(SpiralSettings {
-            decay_rate: s,
-            angular_rate: w,
-            attractor: x,
-        })
+        SpiralDs::new(
+            SpiralSettings::default()
+                .with_decay_rate(s)
+                .with_angular_rate(w)
+                .with_attractor(x),
+        )
     };
     assert!(matches!(bad(0.0, 1.0), Err(Error::UnstableSystem { .. })));
     assert!(matches!(bad(-0.5, 1.0), Err(Error::UnstableSystem { .. })));
