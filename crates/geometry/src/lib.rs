@@ -58,6 +58,10 @@
 //! [`SmoothUnion`] (softmin with its error bound), [`Inflated`] (a safety margin) and
 //! [`Translated`] (a shape moved by an offset, for moving obstacles).
 //!
+//! Features: `dim2` (parry2d: [`ConvexPolygon`], [`Outline`], [`StarShape::outline`]) and `dim3`
+//! (parry3d: [`ConvexPolyhedron`], [`OrientedMesh`]), both default; everything else is ours and
+//! needs neither (`default-features = false, features = ["dim3"]` builds without parry2d).
+//!
 //! # Examples
 //! ```
 //! use geometry::{Ball, SafetyFunction};
@@ -84,10 +88,13 @@ pub use ball::Ball;
 pub use error::Error;
 pub use finite::MAX_COORDINATE;
 pub use modulation::ModulationGeometry;
-pub use parry_shapes::{
-    Capsule, ConvexPolygon, ConvexPolyhedron, Cuboid, OrientedMesh, Outline, MAX_HULL_POINTS,
-    MAX_MESH_TRIANGLES, MAX_OUTLINE_VERTICES,
-};
+#[cfg(any(feature = "dim2", feature = "dim3"))]
+pub use parry_shapes::MAX_HULL_POINTS;
+pub use parry_shapes::{Capsule, Cuboid};
+#[cfg(feature = "dim2")]
+pub use parry_shapes::{ConvexPolygon, Outline, MAX_OUTLINE_VERTICES};
+#[cfg(feature = "dim3")]
+pub use parry_shapes::{ConvexPolyhedron, OrientedMesh, MAX_MESH_TRIANGLES};
 pub use star::{Flower, StarShape};
 pub use translated::Translated;
 pub use union::{Inflated, SmoothUnion, Union};

@@ -11,57 +11,83 @@
 //! outside whatever parry's inside test says. Boxes and capsules have closed-form signed
 //! distances in any dimension; the tests check them against parry.
 
+// Boxes and capsules need neither feature; the rest of the helpers serve the parry shapes.
+#![cfg_attr(
+    not(all(feature = "dim2", feature = "dim3")),
+    allow(dead_code, unused_imports)
+)]
+
 use crate::finite::{
     all_finite, check_point, check_positive, curvature_with, evaluate_with, nan_value, norm,
     power_of_two_scale, unit, value_with,
 };
 use crate::frame::{from_projection, Frame, Local, MIN_FEATURE_SQUARED};
 use crate::{Curvature, Error, SafetyFunction, SafetyValue, CONVEX};
-use nalgebra::{SMatrix, SVector, Vector2, Vector3};
+#[cfg(feature = "dim2")]
+use nalgebra::Vector2;
+#[cfg(feature = "dim3")]
+use nalgebra::Vector3;
+use nalgebra::{SMatrix, SVector};
+#[cfg(feature = "dim2")]
 use parry2d_f64::query::PointQuery as _;
+#[cfg(feature = "dim3")]
 use parry3d_f64::query::PointQuery as _;
+#[cfg(feature = "dim3")]
 use std::collections::HashMap;
 
 /// The most vertices an [`Outline`] (and so [`crate::StarShape::outline`]) takes: its validation
 /// compares pairs of edges whose x-ranges overlap, O(n^2) in the worst case (a comb of long
 /// edges at this limit: under a second, measured). A flower outline at the limit is within
 /// r (2 pi / 16384)^2 / 8, about 2e-8 r, of the star.
+#[cfg(feature = "dim2")]
 pub const MAX_OUTLINE_VERTICES: usize = 1 << 14;
 /// The most points a [`ConvexPolygon`] or [`ConvexPolyhedron`] takes (parry's 3-D hull is
 /// quadratic in the worst case, and is checked against every point).
+#[cfg(any(feature = "dim2", feature = "dim3"))]
 pub const MAX_HULL_POINTS: usize = 1 << 16;
 /// The most triangles an [`OrientedMesh`] takes (its validation keeps a map of every edge).
+#[cfg(feature = "dim3")]
 pub const MAX_MESH_TRIANGLES: usize = 1 << 20;
 /// The smallest eigenvalue of the covariance of a polyhedron's points, normalised by their
 /// bounding-box diagonal, that its hull keeps: parry's hull treats the points as flat below 1e-7
 /// (and then returns a flat shape), so we reject with a margin of ten.
+#[cfg(feature = "dim3")]
 const MIN_POLYHEDRON_SPREAD: f64 = 1e-6;
 /// How many times the 3-D hull is recomputed without points found on its edges.
+#[cfg(feature = "dim3")]
 const HULL_PASSES: usize = 16;
 /// How far (relative to the extent) a point may lie outside the hull parry computed for it:
 /// parry decides visibility at 100 ulps of its normalised coordinates, about 2e-14.
+#[cfg(feature = "dim3")]
 const HULL_TOLERANCE: f64 = 1e-12;
 /// Two adjacent edges whose unit normals sum to less than this fold back onto each other (an
 /// angle of 1e-9 rad): their vertex has no outward normal.
+#[cfg(any(feature = "dim2", feature = "dim3"))]
 const MIN_PSEUDO_NORMAL: f64 = 1e-9;
 
+#[cfg(feature = "dim2")]
 fn to_glam2(x: &Vector2<f64>) -> parry2d_f64::math::Vector {
     (*x).into()
 }
+#[cfg(feature = "dim2")]
 fn from_glam2(x: parry2d_f64::math::Vector) -> Vector2<f64> {
     x.into()
 }
+#[cfg(feature = "dim3")]
 fn to_glam3(x: &Vector3<f64>) -> parry3d_f64::math::Vector {
     (*x).into()
 }
+#[cfg(feature = "dim3")]
 fn from_glam3(x: parry3d_f64::math::Vector) -> Vector3<f64> {
     x.into()
 }
 
+#[cfg(any(feature = "dim2", feature = "dim3"))]
 fn check_all<const N: usize>(what: &'static str, pts: &[SVector<f64, N>]) -> Result<(), Error> {
     pts.iter().try_for_each(|p| check_point(what, p))
 }
 
+#[cfg(any(feature = "dim2", feature = "dim3"))]
 fn check_count(
     what: &'static str,
     items: &'static str,
@@ -90,6 +116,7 @@ fn check_count(
 
 /// The counter-clockwise convex hull (Andrew's monotone chain) of 2-D points, without collinear
 /// or repeated vertices, as indices into `points`.
+#[cfg(feature = "dim2")]
 fn convex_hull_2d(points: &[Vector2<f64>]) -> Vec<usize> {
     let mut order: Vec<usize> = (0..points.len()).collect();
     order.sort_by(|&a, &b| {
@@ -138,12 +165,14 @@ fn convex_hull_2d(points: &[Vector2<f64>]) -> Vec<usize> {
 /// The hull is ours (parry's 2-D hull panics on repeated points and drops vertices turning by less
 /// than 1.7e-4 rad); its boundary is answered as an [`Outline`].
 #[derive(Clone, Debug)]
+#[cfg(feature = "dim2")]
 pub struct ConvexPolygon {
     /// The hull's vertices as given (world), counter-clockwise.
     hull: Vec<Vector2<f64>>,
     boundary: Outline,
 }
 
+#[cfg(feature = "dim2")]
 impl ConvexPolygon {
     /// The convex hull of `points` (at least 3, at most [`MAX_HULL_POINTS`], finite and within
     /// [`MAX_COORDINATE`](crate::MAX_COORDINATE), not all collinear, no two hull vertices closer
@@ -179,6 +208,7 @@ impl ConvexPolygon {
     }
 }
 
+#[cfg(feature = "dim2")]
 impl SafetyFunction<2> for ConvexPolygon {
     fn evaluate(&self, x: &Vector2<f64>) -> SafetyValue<2> {
         self.boundary.evaluate(x)
@@ -198,10 +228,12 @@ impl SafetyFunction<2> for ConvexPolygon {
 /// [`OrientedMesh`] (parry's GJK and EPA on the convex shape itself answered a far vertex for
 /// points near a face, and 0 where EPA failed).
 #[derive(Clone, Debug)]
+#[cfg(feature = "dim3")]
 pub struct ConvexPolyhedron {
     boundary: OrientedMesh,
 }
 
+#[cfg(feature = "dim3")]
 impl ConvexPolyhedron {
     /// The convex hull of `points` (at least 4, at most [`MAX_HULL_POINTS`], finite and within
     /// [`MAX_COORDINATE`](crate::MAX_COORDINATE), spanning three dimensions: parry's hull
@@ -248,6 +280,7 @@ impl ConvexPolyhedron {
 /// parry keeps points that lie on a hull edge as vertices of zero-area triangles (where its inside
 /// test has no normal); such a point is no extreme point, so it is left out and the hull computed
 /// again, until no triangle is negligible (at most [`HULL_PASSES`] times).
+#[cfg(feature = "dim3")]
 fn hull_3d(points: &[Vector3<f64>]) -> Option<(Vec<usize>, Vec<[u32; 3]>)> {
     let mut kept: Vec<usize> = (0..points.len()).collect();
     for _ in 0..HULL_PASSES {
@@ -307,6 +340,7 @@ fn hull_3d(points: &[Vector3<f64>]) -> Option<(Vec<usize>, Vec<[u32; 3]>)> {
 
 /// The smallest eigenvalue of the covariance of `points` normalised by their bounding-box
 /// diagonal, as parry's hull measures flatness.
+#[cfg(feature = "dim3")]
 fn spread(points: &[Vector3<f64>]) -> f64 {
     let (mut lo, mut hi) = (points[0], points[0]);
     for p in points {
@@ -325,6 +359,7 @@ fn spread(points: &[Vector3<f64>]) -> f64 {
     cov.symmetric_eigenvalues().min()
 }
 
+#[cfg(feature = "dim3")]
 impl SafetyFunction<3> for ConvexPolyhedron {
     fn evaluate(&self, x: &Vector3<f64>) -> SafetyValue<3> {
         self.boundary.evaluate(x)
@@ -499,11 +534,13 @@ impl<const N: usize> SafetyFunction<N> for Capsule<N> {
 /// is exact; parry's 2-D `TriMesh` was measured to give wrong distances inside (up to 0.43), so it is
 /// not used.
 #[derive(Clone, Debug)]
+#[cfg(feature = "dim2")]
 pub struct Outline {
     frame: Frame<2>,
     shape: parry2d_f64::shape::Polyline,
 }
 
+#[cfg(feature = "dim2")]
 impl Outline {
     /// The polygon through `vertices` in counter-clockwise order (the last joins the first): at
     /// least 3 and at most [`MAX_OUTLINE_VERTICES`], finite and within
@@ -589,6 +626,7 @@ impl Outline {
 
 /// Whether two non-adjacent edges of the closed polygon intersect or touch (at construction only):
 /// edges are swept by their lowest x and compared only while their x-ranges overlap.
+#[cfg(feature = "dim2")]
 fn self_intersects(v: &[Vector2<f64>]) -> bool {
     let n = v.len();
     let cross = |o: Vector2<f64>, a: Vector2<f64>, b: Vector2<f64>| (a - o).perp(&(b - o));
@@ -630,6 +668,7 @@ fn self_intersects(v: &[Vector2<f64>]) -> bool {
     false
 }
 
+#[cfg(feature = "dim2")]
 impl SafetyFunction<2> for Outline {
     fn evaluate(&self, x: &Vector2<f64>) -> SafetyValue<2> {
         evaluate_with(x, |x| self.frame.evaluate(x, |y| self.local(y)))
@@ -643,11 +682,13 @@ impl SafetyFunction<2> for Outline {
 /// outside) triangles; parry's `TriMesh` with the `ORIENTED` flag answers inside/outside by
 /// pseudo-normals.
 #[derive(Clone, Debug)]
+#[cfg(feature = "dim3")]
 pub struct OrientedMesh {
     frame: Frame<3>,
     shape: parry3d_f64::shape::TriMesh,
 }
 
+#[cfg(feature = "dim3")]
 impl OrientedMesh {
     /// A mesh from vertices and triangles (at least 4, at most [`MAX_MESH_TRIANGLES`]); it must
     /// be closed (every edge shared by exactly two triangles, in opposite directions), enclose a
@@ -755,6 +796,7 @@ impl OrientedMesh {
     }
 }
 
+#[cfg(feature = "dim3")]
 impl SafetyFunction<3> for OrientedMesh {
     fn evaluate(&self, x: &Vector3<f64>) -> SafetyValue<3> {
         evaluate_with(x, |x| self.frame.evaluate(x, |y| self.local(y)))

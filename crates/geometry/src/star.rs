@@ -4,7 +4,9 @@ use crate::finite::{
     bound_with, check_coordinate, check_point, check_positive, curvature_with, evaluate_with, norm,
     unit, value_with,
 };
-use crate::{Curvature, Error, Outline, SafetyFunction, SafetyValue, MAX_OUTLINE_VERTICES};
+use crate::{Curvature, Error, SafetyFunction, SafetyValue};
+#[cfg(feature = "dim2")]
+use crate::{Outline, MAX_OUTLINE_VERTICES};
 use nalgebra::{SVector, Vector2};
 
 /// The "flower" radius profile r(phi) = mean + amplitude cos(lobes (phi - orientation)), the
@@ -121,7 +123,8 @@ impl StarShape {
 
     /// A counter-clockwise polygon through `vertices` boundary points at equal angles, with the
     /// exact signed distance of [`Outline`]; `vertices` is at most [`MAX_OUTLINE_VERTICES`]
-    /// ([`Error::TooMany`], checked before anything is allocated).
+    /// ([`Error::TooMany`], checked before anything is allocated). Feature `dim2`.
+    #[cfg(feature = "dim2")]
     pub fn outline(&self, vertices: usize) -> Result<Outline, Error> {
         if vertices > MAX_OUTLINE_VERTICES {
             return Err(Error::TooMany {
