@@ -10,11 +10,25 @@ use crate::twist::{Twist, TwistShaper, TwistShaperSettings};
 
 /// Settings of [`ArmShaper`].
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[non_exhaustive]
 pub struct ArmShaperSettings {
     /// The twist shaper's (its `period` is also the joint shaper's).
     pub twist: TwistShaperSettings,
     /// The resolution's.
     pub resolution: ResolutionSettings,
+}
+
+impl ArmShaperSettings {
+    /// These settings with [`ArmShaperSettings::twist`] set to `twist`.
+    pub fn with_twist(mut self, twist: TwistShaperSettings) -> Self {
+        self.twist = twist;
+        self
+    }
+    /// These settings with [`ArmShaperSettings::resolution`] set to `resolution`.
+    pub fn with_resolution(mut self, resolution: ResolutionSettings) -> Self {
+        self.resolution = resolution;
+        self
+    }
 }
 
 /// One step of [`ArmShaper`].

@@ -10,6 +10,7 @@ use nalgebra::{Matrix6, SMatrix, SymmetricEigen, Vector6};
 
 /// Settings of [`Resolver`].
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[non_exhaustive]
 pub struct ResolutionSettings {
     /// epsilon: the smallest singular value of J below which damping starts (units of J: m or
     /// m/rad for the linear rows, 1 for the angular rows; > 0).
@@ -33,6 +34,29 @@ impl Default for ResolutionSettings {
             posture: JointVector::from(fr3::HOME),
             posture_gain: 1.0,
         }
+    }
+}
+
+impl ResolutionSettings {
+    /// These settings with [`ResolutionSettings::singular_threshold`] set to `singular_threshold`.
+    pub fn with_singular_threshold(mut self, singular_threshold: f64) -> Self {
+        self.singular_threshold = singular_threshold;
+        self
+    }
+    /// These settings with [`ResolutionSettings::max_damping`] set to `max_damping`.
+    pub fn with_max_damping(mut self, max_damping: f64) -> Self {
+        self.max_damping = max_damping;
+        self
+    }
+    /// These settings with [`ResolutionSettings::posture`] set to `posture`.
+    pub fn with_posture(mut self, posture: JointVector) -> Self {
+        self.posture = posture;
+        self
+    }
+    /// These settings with [`ResolutionSettings::posture_gain`] set to `posture_gain`.
+    pub fn with_posture_gain(mut self, posture_gain: f64) -> Self {
+        self.posture_gain = posture_gain;
+        self
     }
 }
 

@@ -23,6 +23,7 @@ impl Twist {
 
 /// Settings of [`TwistShaper`].
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[non_exhaustive]
 pub struct TwistShaperSettings {
     /// h: the shaper's step, s (1 ms at the FR3's 1 kHz).
     pub period: f64,
@@ -57,6 +58,44 @@ impl Default for TwistShaperSettings {
             angular_acceleration: 2.0,
             angular_jerk: 400.0,
         }
+    }
+}
+
+impl TwistShaperSettings {
+    /// These settings with [`TwistShaperSettings::period`] set to `period`.
+    pub fn with_period(mut self, period: f64) -> Self {
+        self.period = period;
+        self
+    }
+    /// These settings with [`TwistShaperSettings::reference_time_constant`] set to `reference_time_constant`.
+    pub fn with_reference_time_constant(mut self, reference_time_constant: f64) -> Self {
+        self.reference_time_constant = reference_time_constant;
+        self
+    }
+    /// These settings with [`TwistShaperSettings::tracking_gain`] set to `tracking_gain`.
+    pub fn with_tracking_gain(mut self, tracking_gain: f64) -> Self {
+        self.tracking_gain = tracking_gain;
+        self
+    }
+    /// These settings with [`TwistShaperSettings::linear_acceleration`] set to `linear_acceleration`.
+    pub fn with_linear_acceleration(mut self, linear_acceleration: f64) -> Self {
+        self.linear_acceleration = linear_acceleration;
+        self
+    }
+    /// These settings with [`TwistShaperSettings::linear_jerk`] set to `linear_jerk`.
+    pub fn with_linear_jerk(mut self, linear_jerk: f64) -> Self {
+        self.linear_jerk = linear_jerk;
+        self
+    }
+    /// These settings with [`TwistShaperSettings::angular_acceleration`] set to `angular_acceleration`.
+    pub fn with_angular_acceleration(mut self, angular_acceleration: f64) -> Self {
+        self.angular_acceleration = angular_acceleration;
+        self
+    }
+    /// These settings with [`TwistShaperSettings::angular_jerk`] set to `angular_jerk`.
+    pub fn with_angular_jerk(mut self, angular_jerk: f64) -> Self {
+        self.angular_jerk = angular_jerk;
+        self
     }
 }
 

@@ -167,7 +167,8 @@ mod tests {
     fn comparison_equals_the_separate_runs() {
         let ds = LinearDs::new(-Matrix2::identity(), Vector2::zeros()).unwrap();
         let ball = Ball::new(Vector2::new(1.0, 0.0), 0.3).unwrap();
-        let filter = CbfOnH::new(&ds, ball, CbfOnHSettings { safety_gain: 4.0 }).unwrap();
+        let filter =
+            CbfOnH::new(&ds, ball, CbfOnHSettings::default().with_safety_gain(4.0)).unwrap();
         // With alpha_h = 4 the row -|f . n| + 4 h >= 0 is inactive while x1 > 1.73 on the axis.
         let start = Vector2::new(3.0, 0.05);
         let c = Comparison::run(&ds, &filter, ball, start, &settings(), &METRICS).unwrap();

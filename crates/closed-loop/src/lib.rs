@@ -28,7 +28,7 @@
 //!
 //! let ds = LinearDs::new(-Matrix2::identity(), Vector2::zeros())?;
 //! let nominal = Nominal::new(&ds, Ball::new(Vector2::new(5.0, 5.0), 0.5)?);
-//! let settings = RunSettings { step: 0.01, duration: 10.0, goal_tolerance: 0.05, stop_at_goal: true, stall_speed: 1e-3 };
+//! let settings = RunSettings::default().with_duration(10.0).with_stop_at_goal(true).with_stall_speed(1e-3);
 //! let trace = simulate(&ds, &nominal, Vector2::new(2.0, 0.0), &settings)?;
 //! // x(t) = 2 e^{-t} reaches 0.05 at t = ln 40 = 3.69 s.
 //! let RunOutcome::Reached { time } = trace.outcome else { panic!() };

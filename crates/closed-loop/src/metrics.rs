@@ -4,12 +4,36 @@ use crate::Trace;
 
 /// Thresholds of the metrics.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[non_exhaustive]
 pub struct MetricSettings {
     /// eps: a step intervenes when ||u|| > eps (state units / s).
     pub intervention_threshold: f64,
     /// Width of the band {0 <= h < band} around the obstacle surface for the boundary distance
     /// (state length unit).
     pub boundary_band: f64,
+}
+
+impl Default for MetricSettings {
+    /// The paper's tables: eps = 1e-6 state units / s, a boundary band of 0.1 length units.
+    fn default() -> Self {
+        Self {
+            intervention_threshold: 1e-6,
+            boundary_band: 0.1,
+        }
+    }
+}
+
+impl MetricSettings {
+    /// These settings with [`MetricSettings::intervention_threshold`] set to `intervention_threshold`.
+    pub fn with_intervention_threshold(mut self, intervention_threshold: f64) -> Self {
+        self.intervention_threshold = intervention_threshold;
+        self
+    }
+    /// These settings with [`MetricSettings::boundary_band`] set to `boundary_band`.
+    pub fn with_boundary_band(mut self, boundary_band: f64) -> Self {
+        self.boundary_band = boundary_band;
+        self
+    }
 }
 
 /// The metrics of one filtered run against its nominal run (same start, same step).

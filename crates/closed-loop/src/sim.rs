@@ -71,6 +71,7 @@ pub enum Error {
 /// Settings of [`simulate`] (RK4, filter at every stage). [`RunSettings::validate`] lists the
 /// checks.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[non_exhaustive]
 pub struct RunSettings {
     /// Integration step (s): finite, > 0, and at most [`MAX_STEPS`] steps in `duration`.
     pub step: f64,
@@ -86,6 +87,48 @@ pub struct RunSettings {
     /// smooth or chattering) rather than timed out. Finite, >= 0 (0: stalled only when the
     /// distance to the attractor did not decrease).
     pub stall_speed: f64,
+}
+
+impl Default for RunSettings {
+    /// The paper's analytical closed-loop runs: RK4 step 0.01 s for 12 s, goal within 0.05
+    /// length units, not stopped at the goal, stalled below 0.01 length units / s.
+    fn default() -> Self {
+        Self {
+            step: 0.01,
+            duration: 12.0,
+            goal_tolerance: 0.05,
+            stop_at_goal: false,
+            stall_speed: 1e-2,
+        }
+    }
+}
+
+impl RunSettings {
+    /// These settings with [`RunSettings::step`] set to `step`.
+    pub fn with_step(mut self, step: f64) -> Self {
+        self.step = step;
+        self
+    }
+    /// These settings with [`RunSettings::duration`] set to `duration`.
+    pub fn with_duration(mut self, duration: f64) -> Self {
+        self.duration = duration;
+        self
+    }
+    /// These settings with [`RunSettings::goal_tolerance`] set to `goal_tolerance`.
+    pub fn with_goal_tolerance(mut self, goal_tolerance: f64) -> Self {
+        self.goal_tolerance = goal_tolerance;
+        self
+    }
+    /// These settings with [`RunSettings::stop_at_goal`] set to `stop_at_goal`.
+    pub fn with_stop_at_goal(mut self, stop_at_goal: bool) -> Self {
+        self.stop_at_goal = stop_at_goal;
+        self
+    }
+    /// These settings with [`RunSettings::stall_speed`] set to `stall_speed`.
+    pub fn with_stall_speed(mut self, stall_speed: f64) -> Self {
+        self.stall_speed = stall_speed;
+        self
+    }
 }
 
 impl RunSettings {
@@ -118,6 +161,7 @@ pub enum Hold {
 /// Settings of [`simulate_sampled`] (filter at a control rate, zero-order hold, RK4 plant).
 /// [`SampledSettings::validate`] lists the checks.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[non_exhaustive]
 pub struct SampledSettings {
     /// Plant integration step (s), e.g. 0.001 for 1 kHz: finite, > 0, and at most
     /// [`MAX_STEPS`] steps in `duration`.
@@ -136,6 +180,61 @@ pub struct SampledSettings {
     /// Speed below which a run that misses the goal is reported as stalled (state units / s), as
     /// [`RunSettings::stall_speed`]: finite, >= 0.
     pub stall_speed: f64,
+}
+
+impl Default for SampledSettings {
+    /// A 1 kHz plant with the filter at 100 Hz holding the command ([`Hold::Command`]), and the
+    /// rest as [`RunSettings::default`]: 12 s, goal 0.05, not stopped at the goal, stall 0.01.
+    fn default() -> Self {
+        let run = RunSettings::default();
+        Self {
+            plant_step: 0.001,
+            control_period: 0.01,
+            hold: Hold::Command,
+            duration: run.duration,
+            goal_tolerance: run.goal_tolerance,
+            stop_at_goal: run.stop_at_goal,
+            stall_speed: run.stall_speed,
+        }
+    }
+}
+
+impl SampledSettings {
+    /// These settings with [`SampledSettings::plant_step`] set to `plant_step`.
+    pub fn with_plant_step(mut self, plant_step: f64) -> Self {
+        self.plant_step = plant_step;
+        self
+    }
+    /// These settings with [`SampledSettings::control_period`] set to `control_period`.
+    pub fn with_control_period(mut self, control_period: f64) -> Self {
+        self.control_period = control_period;
+        self
+    }
+    /// These settings with [`SampledSettings::hold`] set to `hold`.
+    pub fn with_hold(mut self, hold: Hold) -> Self {
+        self.hold = hold;
+        self
+    }
+    /// These settings with [`SampledSettings::duration`] set to `duration`.
+    pub fn with_duration(mut self, duration: f64) -> Self {
+        self.duration = duration;
+        self
+    }
+    /// These settings with [`SampledSettings::goal_tolerance`] set to `goal_tolerance`.
+    pub fn with_goal_tolerance(mut self, goal_tolerance: f64) -> Self {
+        self.goal_tolerance = goal_tolerance;
+        self
+    }
+    /// These settings with [`SampledSettings::stop_at_goal`] set to `stop_at_goal`.
+    pub fn with_stop_at_goal(mut self, stop_at_goal: bool) -> Self {
+        self.stop_at_goal = stop_at_goal;
+        self
+    }
+    /// These settings with [`SampledSettings::stall_speed`] set to `stall_speed`.
+    pub fn with_stall_speed(mut self, stall_speed: f64) -> Self {
+        self.stall_speed = stall_speed;
+        self
+    }
 }
 
 impl SampledSettings {

@@ -22,22 +22,17 @@ pub const DATA_DIR_VARIABLE: &str = "DSREACH_DATA_DIR";
 /// The variable that turns a missing dataset from a skip into a failure when set to `1`.
 pub const REQUIRE_VARIABLE: &str = "DSREACH_REQUIRE_DATA";
 
-/// The data folder of the project's CI, beside the workspace.
-const CI_DATA_DIR: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data");
-
 /// Whether a missing dataset is a failure: `DSREACH_REQUIRE_DATA=1`.
 pub fn required() -> bool {
     std::env::var(REQUIRE_VARIABLE).as_deref() == Ok("1")
 }
 
-/// The data folder: `DSREACH_DATA_DIR` if set, else the project's CI layout
-/// `<workspace>/../shared/data` if that folder exists, else none (the cache alone is searched).
+/// The data folder: `DSREACH_DATA_DIR` if set (and not empty), else none (the cache alone is
+/// searched). No folder is guessed: `.ci/run` sets the variable.
 pub fn data_dir() -> Option<PathBuf> {
-    if let Some(dir) = std::env::var_os(DATA_DIR_VARIABLE) {
-        return Some(PathBuf::from(dir));
-    }
-    let default = PathBuf::from(CI_DATA_DIR);
-    default.is_dir().then_some(default)
+    std::env::var_os(DATA_DIR_VARIABLE)
+        .filter(|dir| !dir.is_empty())
+        .map(PathBuf::from)
 }
 
 /// A source for tests: [`data_dir`], then the cache (`DSREACH_CACHE_DIR`, as
@@ -74,12 +69,14 @@ pub fn or_skip<T>(result: Result<T, Error>) -> Result<Option<T>, Error> {
 }
 
 /// The path of `relative` (e.g. `robots/fr3.urdf`) inside [`data_dir`], if it is a file there;
-/// else [`Error::MissingFile`]. Pass the result to [`or_skip`].
+/// else [`Error::MissingFile`] (naming the path looked for, or `relative` alone when
+/// `DSREACH_DATA_DIR` is not set). Pass the result to [`or_skip`].
 pub fn file(relative: &str) -> Result<PathBuf, Error> {
-    let path = data_dir()
-        .unwrap_or_else(|| PathBuf::from(CI_DATA_DIR))
-        .join(relative);
-    if path.is_file() {
+    let path = match data_dir() {
+        Some(dir) => dir.join(relative),
+        None => PathBuf::from(relative),
+    };
+    if data_dir().is_some() && path.is_file() {
         Ok(path)
     } else {
         Err(Error::MissingFile { path })

@@ -17,13 +17,11 @@ fn bench(c: &mut Criterion) {
     let parameters: LpvDsParameters<2> = serde_json::from_str(&text).unwrap();
     let ds = LpvDs::new(parameters).unwrap();
     let ball = Ball::new(Vector2::new(-0.012, -0.008), 0.004).unwrap();
-    let settings = RolloutSettings {
-        horizon: Horizon {
-            rule: HorizonRule::LyapunovLevel,
-            eta: 1e-3,
-        },
-        ..RolloutSettings::default()
-    };
+    let settings = RolloutSettings::default().with_horizon(
+        Horizon::default()
+            .with_rule(HorizonRule::LyapunovLevel)
+            .with_eta(1e-3),
+    );
     let v = RolloutValue::new(&ds, ball, settings).unwrap();
     // States in the model's operating region: the first halves of the J (start to bottom of the
     // U), where the rollouts are longest, on a 4 x 4 grid across the demonstrated band.
@@ -43,12 +41,10 @@ fn bench(c: &mut Criterion) {
         })
     });
     // The same with a tolerance matched to the task's scale (1 um on a 40 mm shape).
-    let loose = RolloutSettings {
-        relative_tolerance: 1e-5,
-        absolute_tolerance: 1e-8,
-        samples_per_step: 1,
-        ..settings
-    };
+    let loose = settings
+        .with_relative_tolerance(1e-5)
+        .with_absolute_tolerance(1e-8)
+        .with_samples_per_step(1);
     let vl = RolloutValue::new(&ds, ball, loose).unwrap();
     let worst = xs
         .iter()

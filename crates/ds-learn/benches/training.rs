@@ -22,11 +22,9 @@ fn bench(c: &mut Criterion) {
     let targets: Vec<f64> = states.iter().map(|x| x.norm() - 0.5).collect();
     g.bench_function("mlp_2x64x64x1_10k_samples", |b| {
         b.iter(|| {
-            let settings = ValueNetSettings {
-                hidden: 64,
-                iterations: 20,
-                ..ValueNetSettings::default()
-            };
+            let settings = ValueNetSettings::default()
+                .with_hidden(64)
+                .with_iterations(20);
             black_box(fit_value_network(&states, &targets, &settings, &mut |_| {}).unwrap())
         })
     });
@@ -50,10 +48,7 @@ fn bench(c: &mut Criterion) {
         .collect();
     g.bench_function("stable_node_700_samples", |b| {
         b.iter(|| {
-            let settings = NodeSettings {
-                iterations: 20,
-                ..NodeSettings::default()
-            };
+            let settings = NodeSettings::default().with_iterations(20);
             black_box(fit_stable_node(&demos, Vector2::zeros(), &settings, &mut |_| {}).unwrap())
         })
     });

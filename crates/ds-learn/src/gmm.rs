@@ -15,6 +15,7 @@ pub const MAX_EM_ITERATIONS: usize = 100_000;
 
 /// Settings of [`fit_gmm`] and [`select_gmm`].
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[non_exhaustive]
 pub struct GmmSettings {
     /// Largest K tried by [`select_gmm`] (K = 1 ..= max_components), 1 to [`MAX_COMPONENTS`].
     pub max_components: usize,
@@ -52,6 +53,34 @@ impl Default for GmmSettings {
             tolerance: 1e-5,
             regularisation: 1e-8,
         }
+    }
+}
+
+impl GmmSettings {
+    /// These settings with [`GmmSettings::max_components`] set to `max_components`.
+    pub fn with_max_components(mut self, max_components: usize) -> Self {
+        self.max_components = max_components;
+        self
+    }
+    /// These settings with [`GmmSettings::seed`] set to `seed`.
+    pub fn with_seed(mut self, seed: u64) -> Self {
+        self.seed = seed;
+        self
+    }
+    /// These settings with [`GmmSettings::max_iterations`] set to `max_iterations`.
+    pub fn with_max_iterations(mut self, max_iterations: usize) -> Self {
+        self.max_iterations = max_iterations;
+        self
+    }
+    /// These settings with [`GmmSettings::tolerance`] set to `tolerance`.
+    pub fn with_tolerance(mut self, tolerance: f64) -> Self {
+        self.tolerance = tolerance;
+        self
+    }
+    /// These settings with [`GmmSettings::regularisation`] set to `regularisation`.
+    pub fn with_regularisation(mut self, regularisation: f64) -> Self {
+        self.regularisation = regularisation;
+        self
     }
 }
 

@@ -17,6 +17,7 @@ use nalgebra::{DMatrix, Vector2};
 
 /// Settings of [`fit_latent_ds`].
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[non_exhaustive]
 pub struct LatentSettings {
     /// Coupling layers, 1 to `ds_models::latent::MAX_COUPLING_LAYERS`.
     pub layers: usize,
@@ -39,6 +40,9 @@ pub struct LatentSettings {
 }
 
 impl Default for LatentSettings {
+    /// The setting of the committed `fixtures/models/latent_jshape.json` (Fig. "main" (d)-(e)):
+    /// 10 layers of 16 features, frequency scale 2, unit-speed decay with core radius 0.02,
+    /// 1000 Adam steps from 1e-2, stride 10, seed 7.
     fn default() -> Self {
         Self {
             layers: 10,
@@ -50,6 +54,49 @@ impl Default for LatentSettings {
             stride: 10,
             seed: 7,
         }
+    }
+}
+
+impl LatentSettings {
+    /// These settings with [`LatentSettings::layers`] set to `layers`.
+    pub fn with_layers(mut self, layers: usize) -> Self {
+        self.layers = layers;
+        self
+    }
+    /// These settings with [`LatentSettings::features`] set to `features`.
+    pub fn with_features(mut self, features: usize) -> Self {
+        self.features = features;
+        self
+    }
+    /// These settings with [`LatentSettings::frequency_scale`] set to `frequency_scale`.
+    pub fn with_frequency_scale(mut self, frequency_scale: f64) -> Self {
+        self.frequency_scale = frequency_scale;
+        self
+    }
+    /// These settings with [`LatentSettings::dynamics`] set to `dynamics`.
+    pub fn with_dynamics(mut self, dynamics: LatentDynamics) -> Self {
+        self.dynamics = dynamics;
+        self
+    }
+    /// These settings with [`LatentSettings::iterations`] set to `iterations`.
+    pub fn with_iterations(mut self, iterations: usize) -> Self {
+        self.iterations = iterations;
+        self
+    }
+    /// These settings with [`LatentSettings::learning_rate`] set to `learning_rate`.
+    pub fn with_learning_rate(mut self, learning_rate: f64) -> Self {
+        self.learning_rate = learning_rate;
+        self
+    }
+    /// These settings with [`LatentSettings::stride`] set to `stride`.
+    pub fn with_stride(mut self, stride: usize) -> Self {
+        self.stride = stride;
+        self
+    }
+    /// These settings with [`LatentSettings::seed`] set to `seed`.
+    pub fn with_seed(mut self, seed: u64) -> Self {
+        self.seed = seed;
+        self
     }
 }
 

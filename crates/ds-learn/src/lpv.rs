@@ -72,6 +72,7 @@ pub enum ClusterFeatures {
 
 /// Settings of [`fit_lpvds`].
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[non_exhaustive]
 pub struct LpvSettings {
     /// GMM fitting and model selection (K by BIC).
     pub gmm: GmmSettings,
@@ -109,6 +110,44 @@ impl Default for LpvSettings {
             cluster_stride: 4,
             convergence_tolerance: 0.05,
         }
+    }
+}
+
+impl LpvSettings {
+    /// These settings with [`LpvSettings::gmm`] set to `gmm`.
+    pub fn with_gmm(mut self, gmm: GmmSettings) -> Self {
+        self.gmm = gmm;
+        self
+    }
+    /// These settings with [`LpvSettings::features`] set to `features`.
+    pub fn with_features(mut self, features: ClusterFeatures) -> Self {
+        self.features = features;
+        self
+    }
+    /// These settings with [`LpvSettings::lyapunov_margin`] set to `lyapunov_margin`.
+    pub fn with_lyapunov_margin(mut self, lyapunov_margin: f64) -> Self {
+        self.lyapunov_margin = lyapunov_margin;
+        self
+    }
+    /// These settings with [`LpvSettings::stability_margin`] set to `stability_margin`.
+    pub fn with_stability_margin(mut self, stability_margin: f64) -> Self {
+        self.stability_margin = stability_margin;
+        self
+    }
+    /// These settings with [`LpvSettings::stride`] set to `stride`.
+    pub fn with_stride(mut self, stride: usize) -> Self {
+        self.stride = stride;
+        self
+    }
+    /// These settings with [`LpvSettings::cluster_stride`] set to `cluster_stride`.
+    pub fn with_cluster_stride(mut self, cluster_stride: usize) -> Self {
+        self.cluster_stride = cluster_stride;
+        self
+    }
+    /// These settings with [`LpvSettings::convergence_tolerance`] set to `convergence_tolerance`.
+    pub fn with_convergence_tolerance(mut self, convergence_tolerance: f64) -> Self {
+        self.convergence_tolerance = convergence_tolerance;
+        self
     }
 }
 

@@ -14,6 +14,7 @@ use nalgebra::{DMatrix, Vector2};
 
 /// Settings of [`fit_stable_node`].
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[non_exhaustive]
 pub struct NodeSettings {
     /// Hidden units per layer of both networks (two hidden layers each): 1 to
     /// `ds_models::neural::MAX_WIDTH`.
@@ -47,6 +48,49 @@ impl Default for NodeSettings {
             stride: 10,
             seed: 7,
         }
+    }
+}
+
+impl NodeSettings {
+    /// These settings with [`NodeSettings::hidden`] set to `hidden`.
+    pub fn with_hidden(mut self, hidden: usize) -> Self {
+        self.hidden = hidden;
+        self
+    }
+    /// These settings with [`NodeSettings::decay_rate`] set to `decay_rate`.
+    pub fn with_decay_rate(mut self, decay_rate: f64) -> Self {
+        self.decay_rate = decay_rate;
+        self
+    }
+    /// These settings with [`NodeSettings::epsilon`] set to `epsilon`.
+    pub fn with_epsilon(mut self, epsilon: f64) -> Self {
+        self.epsilon = epsilon;
+        self
+    }
+    /// These settings with [`NodeSettings::smoothing`] set to `smoothing`.
+    pub fn with_smoothing(mut self, smoothing: f64) -> Self {
+        self.smoothing = smoothing;
+        self
+    }
+    /// These settings with [`NodeSettings::iterations`] set to `iterations`.
+    pub fn with_iterations(mut self, iterations: usize) -> Self {
+        self.iterations = iterations;
+        self
+    }
+    /// These settings with [`NodeSettings::learning_rate`] set to `learning_rate`.
+    pub fn with_learning_rate(mut self, learning_rate: f64) -> Self {
+        self.learning_rate = learning_rate;
+        self
+    }
+    /// These settings with [`NodeSettings::stride`] set to `stride`.
+    pub fn with_stride(mut self, stride: usize) -> Self {
+        self.stride = stride;
+        self
+    }
+    /// These settings with [`NodeSettings::seed`] set to `seed`.
+    pub fn with_seed(mut self, seed: u64) -> Self {
+        self.seed = seed;
+        self
     }
 }
 

@@ -11,6 +11,7 @@ use nalgebra::{DMatrix, SVector};
 
 /// Settings of [`fit_value_network`].
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[non_exhaustive]
 pub struct ValueNetSettings {
     /// Hidden units per layer (two tanh layers): 1 to `ds_models::neural::MAX_WIDTH`.
     pub hidden: usize,
@@ -30,6 +31,29 @@ impl Default for ValueNetSettings {
             learning_rate: 5e-3,
             seed: 7,
         }
+    }
+}
+
+impl ValueNetSettings {
+    /// These settings with [`ValueNetSettings::hidden`] set to `hidden`.
+    pub fn with_hidden(mut self, hidden: usize) -> Self {
+        self.hidden = hidden;
+        self
+    }
+    /// These settings with [`ValueNetSettings::iterations`] set to `iterations`.
+    pub fn with_iterations(mut self, iterations: usize) -> Self {
+        self.iterations = iterations;
+        self
+    }
+    /// These settings with [`ValueNetSettings::learning_rate`] set to `learning_rate`.
+    pub fn with_learning_rate(mut self, learning_rate: f64) -> Self {
+        self.learning_rate = learning_rate;
+        self
+    }
+    /// These settings with [`ValueNetSettings::seed`] set to `seed`.
+    pub fn with_seed(mut self, seed: u64) -> Self {
+        self.seed = seed;
+        self
     }
 }
 

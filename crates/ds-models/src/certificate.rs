@@ -258,10 +258,13 @@ impl<const N: usize> StabilityCertificate<N> {
     }
 
     /// A quadratic certificate V_L(x) = (x - x*)^T P (x - x*) for a DS without a closed-form
-    /// check (a new nonlinear DS), with the tightest decay rate the sampled states allow:
-    /// alpha_L = min over the states x != x* of -grad V_L(x) . f(x) / V_L(x) (Eq. stability).
-    /// P = I gives V_L = ||x - x*||^2. `velocity` is the DS's f, so that the certificate can be
-    /// built before the DS that carries it.
+    /// check (a new nonlinear DS). With r = min over the sampled states x != x* of
+    /// -grad V_L(x) . f(x) / V_L(x) (Eq. stability), the certificate's rate is
+    /// alpha_L = [`SAMPLED_RATE_FRACTION`] r: the horizon T(x) = ln(V_L(x) / l) / alpha_L of a
+    /// rollout value shrinks as alpha_L grows, so a rate above the true one between the samples
+    /// would end rollouts early (a false-safe risk); half the sampled rate leaves that margin
+    /// (docs/math.md, "Jacobians of a new DS"). P = I gives V_L = ||x - x*||^2. `velocity` is
+    /// the DS's f, so that the certificate can be built before the DS that carries it.
     ///
     /// Like [`StabilityCertificate::check_samples`], the decrease is checked at the states only,
     /// not proven between them: sample the region the DS is used in densely
@@ -276,10 +279,40 @@ impl<const N: usize> StabilityCertificate<N> {
         states: &[SVector<f64, N>],
     ) -> Result<Self, Error> {
         // Validates P and the attractor (the rate is replaced below).
-        let unit = Self::new(attractor, lyapunov_matrix, 1.0)?;
+        Self::new(attractor, lyapunov_matrix, 1.0)?.with_sampled_rate(velocity, states)
+    }
+
+    /// [`StabilityCertificate::quadratic_from_samples`] for a general V_L (e.g. a learned
+    /// network, or a hand-written non-quadratic one): the certificate of
+    /// [`StabilityCertificate::learned`] with `c1` (V_L(x) >= c1 ||x - x*||^2 everywhere, the
+    /// caller's promise) and alpha_L = [`SAMPLED_RATE_FRACTION`] times the smallest sampled
+    /// -grad V_L . f / V_L. Errors as [`StabilityCertificate::learned`] and
+    /// [`StabilityCertificate::quadratic_from_samples`].
+    pub fn learned_from_samples(
+        attractor: SVector<f64, N>,
+        function: Arc<dyn LyapunovFunction<N>>,
+        c1: f64,
+        velocity: impl Fn(&SVector<f64, N>) -> SVector<f64, N>,
+        states: &[SVector<f64, N>],
+    ) -> Result<Self, Error> {
+        Self::learned(attractor, function, 1.0, c1)?.with_sampled_rate(velocity, states)
+    }
+
+    /// This certificate with alpha_L = [`SAMPLED_RATE_FRACTION`] min over the states x != x*
+    /// (V_L(x) > 0) of -grad V_L(x) . f(x) / V_L(x).
+    fn with_sampled_rate(
+        self,
+        velocity: impl Fn(&SVector<f64, N>) -> SVector<f64, N>,
+        states: &[SVector<f64, N>],
+    ) -> Result<Self, Error> {
         let mut rate = f64::INFINITY;
         for x in states {
-            let (v, g) = unit.lyapunov_and_gradient(x);
+            let (v, g) = self.lyapunov_and_gradient(x);
+            if !v.is_finite() || g.iter().any(|c| !c.is_finite()) {
+                return Err(Error::NotFinite {
+                    what: "Lyapunov function at a sampled state",
+                });
+            }
             if v <= 0.0 {
                 continue; // x = x*
             }
@@ -299,8 +332,8 @@ impl<const N: usize> StabilityCertificate<N> {
             return Err(Error::CertificateViolated { worst: -rate });
         }
         Ok(Self {
-            decay_rate: rate,
-            ..unit
+            decay_rate: SAMPLED_RATE_FRACTION * rate,
+            ..self
         })
     }
 
@@ -430,6 +463,11 @@ fn solve_lyapunov<const N: usize>(
     let p = SMatrix::<f64, N, N>::from_iterator(vec_p.iter().copied());
     Ok(0.5 * (p + p.transpose()))
 }
+
+/// The fraction of the smallest sampled decay rate that
+/// [`StabilityCertificate::quadratic_from_samples`] certifies (a margin for the states between
+/// the samples).
+pub const SAMPLED_RATE_FRACTION: f64 = 0.5;
 
 /// The most states [`sample_grid`] makes (2^20).
 pub const MAX_SAMPLE_STATES: usize = 1 << 20;

@@ -61,7 +61,7 @@ mod tests {
         for (a, b) in [(0.3, -0.2), (2.5, 1.0), (-40.0, 7.0)] {
             let x = SVector::<f64, 2>::new(a, b);
             let analytic = SMatrix::<f64, 2, 2>::new(0.0, 1.0, -2.0 * a.cos(), -0.5);
-            let (f, exact) = forward_jacobian(|x| field(x), &x);
+            let (f, exact) = forward_jacobian(field, &x);
             assert_eq!(exact, analytic);
             assert_eq!(f, SVector::<f64, 2>::new(b, -2.0 * a.sin() - 0.5 * b));
             let fd = finite_difference_jacobian(

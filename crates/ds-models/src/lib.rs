@@ -41,7 +41,9 @@ mod lpv;
 pub mod neural;
 mod spiral;
 
-pub use certificate::{sample_grid, LyapunovFunction, StabilityCertificate, MAX_SAMPLE_STATES};
+pub use certificate::{
+    sample_grid, LyapunovFunction, StabilityCertificate, MAX_SAMPLE_STATES, SAMPLED_RATE_FRACTION,
+};
 pub use error::Error;
 pub use jacobian::{finite_difference_jacobian, forward_jacobian, FINITE_DIFFERENCE_STEP};
 pub use latent::{LatentDs, LatentDsParameters};

@@ -291,12 +291,9 @@ impl FilterConfig {
     /// The settings.
     pub fn settings(&self) -> BarrierSettings {
         let d = BarrierSettings::default();
-        BarrierSettings {
-            value_gain: self.value_gain.unwrap_or(d.value_gain),
-            safety_gain: self.safety_gain.unwrap_or(d.safety_gain),
-            safety_margin: self.safety_margin.unwrap_or(d.safety_margin),
-            ..d
-        }
+        d.with_value_gain(self.value_gain.unwrap_or(d.value_gain))
+            .with_safety_gain(self.safety_gain.unwrap_or(d.safety_gain))
+            .with_safety_margin(self.safety_margin.unwrap_or(d.safety_margin))
     }
 }
 

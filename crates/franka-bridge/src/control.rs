@@ -55,6 +55,7 @@ pub enum Obstacles<S> {
 
 /// Settings of [`BridgeLoop`].
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[non_exhaustive]
 pub struct LoopSettings {
     /// Control steps per policy tick (>= 1): 10 runs the policy at 100 Hz on a 1 kHz arm.
     pub policy_divider: u32,
@@ -77,6 +78,29 @@ impl Default for LoopSettings {
             stop_timeout: Duration::from_secs(2),
             status_period: Duration::from_secs(1),
         }
+    }
+}
+
+impl LoopSettings {
+    /// These settings with [`LoopSettings::policy_divider`] set to `policy_divider`.
+    pub fn with_policy_divider(mut self, policy_divider: u32) -> Self {
+        self.policy_divider = policy_divider;
+        self
+    }
+    /// These settings with [`LoopSettings::rest_velocity`] set to `rest_velocity`.
+    pub fn with_rest_velocity(mut self, rest_velocity: f64) -> Self {
+        self.rest_velocity = rest_velocity;
+        self
+    }
+    /// These settings with [`LoopSettings::stop_timeout`] set to `stop_timeout`.
+    pub fn with_stop_timeout(mut self, stop_timeout: Duration) -> Self {
+        self.stop_timeout = stop_timeout;
+        self
+    }
+    /// These settings with [`LoopSettings::status_period`] set to `status_period`.
+    pub fn with_status_period(mut self, status_period: Duration) -> Self {
+        self.status_period = status_period;
+        self
     }
 }
 

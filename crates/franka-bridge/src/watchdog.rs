@@ -27,6 +27,7 @@ use std::time::Duration;
 
 /// The watchdog's thresholds. Units: durations as [`Duration`], speed in m/s.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[non_exhaustive]
 pub struct WatchdogSettings {
     /// The largest age at which a sample is used as is. Default 25 ms.
     pub fresh_age: Duration,
@@ -50,6 +51,34 @@ impl Default for WatchdogSettings {
             ramp_time: Duration::from_millis(200),
             release_frames: 5,
         }
+    }
+}
+
+impl WatchdogSettings {
+    /// These settings with [`WatchdogSettings::fresh_age`] set to `fresh_age`.
+    pub fn with_fresh_age(mut self, fresh_age: Duration) -> Self {
+        self.fresh_age = fresh_age;
+        self
+    }
+    /// These settings with [`WatchdogSettings::stale_age`] set to `stale_age`.
+    pub fn with_stale_age(mut self, stale_age: Duration) -> Self {
+        self.stale_age = stale_age;
+        self
+    }
+    /// These settings with [`WatchdogSettings::max_obstacle_speed`] set to `max_obstacle_speed`.
+    pub fn with_max_obstacle_speed(mut self, max_obstacle_speed: f64) -> Self {
+        self.max_obstacle_speed = max_obstacle_speed;
+        self
+    }
+    /// These settings with [`WatchdogSettings::ramp_time`] set to `ramp_time`.
+    pub fn with_ramp_time(mut self, ramp_time: Duration) -> Self {
+        self.ramp_time = ramp_time;
+        self
+    }
+    /// These settings with [`WatchdogSettings::release_frames`] set to `release_frames`.
+    pub fn with_release_frames(mut self, release_frames: u32) -> Self {
+        self.release_frames = release_frames;
+        self
     }
 }
 

@@ -255,34 +255,28 @@ where
             ds,
             build(union.clone())?,
             union,
-            StackedSettings {
-                value_gain: settings.value_gain,
-                safety_gain: settings.safety_gain,
-                infeasible: InfeasiblePolicy::Priority,
-            },
+            StackedSettings::default()
+                .with_value_gain(settings.value_gain)
+                .with_safety_gain(settings.safety_gain)
+                .with_infeasible(InfeasiblePolicy::Priority),
         )?),
         Some(Method::CbfOnV) => SceneFilter::CbfOnV(CbfOnV::new(
             ds,
             build(union.clone())?,
             union,
-            CbfOnVSettings {
-                value_gain: settings.value_gain,
-                infeasible: InfeasiblePolicy::Priority,
-            },
+            CbfOnVSettings::default()
+                .with_value_gain(settings.value_gain)
+                .with_infeasible(InfeasiblePolicy::Priority),
         )?),
         Some(Method::CbfOnH) => SceneFilter::CbfOnH(CbfOnH::new(
             ds,
             union,
-            CbfOnHSettings {
-                safety_gain: settings.safety_gain,
-            },
+            CbfOnHSettings::default().with_safety_gain(settings.safety_gain),
         )?),
         Some(Method::Modulation) => SceneFilter::Modulation(ModulationFilter::new(
             ds,
             obstacles.to_vec(),
-            ModulationSettings {
-                tail_effect: TailEffect::Removed,
-            },
+            ModulationSettings::default().with_tail_effect(TailEffect::Removed),
         )?),
     })
 }
@@ -292,14 +286,13 @@ where
 /// 0.02 L and 1 L/s).
 pub fn barrier_settings(length: f64) -> BarrierSettings {
     let escape = Escape::default();
-    BarrierSettings {
-        safety_margin: BarrierSettings::default().safety_margin * length,
-        recovery: Recovery::Escape(Escape {
-            clearance: escape.clearance * length,
-            max_speed: escape.max_speed * length,
-        }),
-        ..BarrierSettings::default()
-    }
+    BarrierSettings::default()
+        .with_safety_margin(BarrierSettings::default().safety_margin * length)
+        .with_recovery(Recovery::Escape(
+            escape
+                .with_clearance(escape.clearance * length)
+                .with_max_speed(escape.max_speed * length),
+        ))
 }
 
 /// How a run ended.

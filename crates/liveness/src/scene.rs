@@ -102,6 +102,14 @@ pub struct Domain {
 }
 
 impl Domain {
+    /// The start box of the analytic families, [-3, 3]^2.
+    fn analytic() -> Self {
+        Self {
+            min: Vector2::repeat(-3.0),
+            max: Vector2::repeat(3.0),
+        }
+    }
+
     /// The box from `min` to `max` (finite, `max` above `min` in both coordinates).
     pub fn new(min: Vector2<f64>, max: Vector2<f64>) -> Result<Self, Error> {
         if !min.iter().chain(max.iter()).all(|v| v.is_finite()) {
@@ -178,6 +186,7 @@ pub enum Placement {
 /// times the numbers below (L = 1 m for the analytic families, [`Domain::length`] for the learned
 /// ones), times in seconds.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[non_exhaustive]
 pub struct FamilySettings {
     /// The family.
     pub family: Family,
@@ -210,11 +219,95 @@ pub struct FamilySettings {
     pub safety_gain: f64,
 }
 
+impl Default for FamilySettings {
+    /// The spiral family's settings ([`FamilySettings::of`] with [`Family::Spiral`]).
+    fn default() -> Self {
+        Self::build(Family::Spiral, &Domain::analytic())
+    }
+}
+
+impl FamilySettings {
+    /// These settings with [`FamilySettings::family`] set to `family`.
+    pub fn with_family(mut self, family: Family) -> Self {
+        self.family = family;
+        self
+    }
+    /// These settings with [`FamilySettings::domain`] set to `domain`.
+    pub fn with_domain(mut self, domain: Domain) -> Self {
+        self.domain = domain;
+        self
+    }
+    /// These settings with [`FamilySettings::length`] set to `length`.
+    pub fn with_length(mut self, length: f64) -> Self {
+        self.length = length;
+        self
+    }
+    /// These settings with [`FamilySettings::obstacles`] set to `obstacles`.
+    pub fn with_obstacles(mut self, obstacles: (u32, u32)) -> Self {
+        self.obstacles = obstacles;
+        self
+    }
+    /// These settings with [`FamilySettings::size`] set to `size`.
+    pub fn with_size(mut self, size: (f64, f64)) -> Self {
+        self.size = size;
+        self
+    }
+    /// These settings with [`FamilySettings::gap`] set to `gap`.
+    pub fn with_gap(mut self, gap: (f64, f64)) -> Self {
+        self.gap = gap;
+        self
+    }
+    /// These settings with [`FamilySettings::placement`] set to `placement`.
+    pub fn with_placement(mut self, placement: Placement) -> Self {
+        self.placement = placement;
+        self
+    }
+    /// These settings with [`FamilySettings::start_clearance`] set to `start_clearance`.
+    pub fn with_start_clearance(mut self, start_clearance: f64) -> Self {
+        self.start_clearance = start_clearance;
+        self
+    }
+    /// These settings with [`FamilySettings::starts_per_scene`] set to `starts_per_scene`.
+    pub fn with_starts_per_scene(mut self, starts_per_scene: usize) -> Self {
+        self.starts_per_scene = starts_per_scene;
+        self
+    }
+    /// These settings with [`FamilySettings::eta`] set to `eta`.
+    pub fn with_eta(mut self, eta: f64) -> Self {
+        self.eta = eta;
+        self
+    }
+    /// These settings with [`FamilySettings::run`] set to `run`.
+    pub fn with_run(mut self, run: RunSettings) -> Self {
+        self.run = run;
+        self
+    }
+    /// These settings with [`FamilySettings::sampled`] set to `sampled`.
+    pub fn with_sampled(mut self, sampled: Option<SampledSettings>) -> Self {
+        self.sampled = sampled;
+        self
+    }
+    /// These settings with [`FamilySettings::value_gain`] set to `value_gain`.
+    pub fn with_value_gain(mut self, value_gain: f64) -> Self {
+        self.value_gain = value_gain;
+        self
+    }
+    /// These settings with [`FamilySettings::safety_gain`] set to `safety_gain`.
+    pub fn with_safety_gain(mut self, safety_gain: f64) -> Self {
+        self.safety_gain = safety_gain;
+        self
+    }
+}
+
 impl FamilySettings {
     /// The settings of `family`; `learned` is the start box of the learned families (ignored by
     /// the analytic ones, which use [-3, 3]^2).
     pub fn of(family: Family, learned: &Domain) -> Result<Self, Error> {
-        let analytic = Domain::new(Vector2::repeat(-3.0), Vector2::repeat(3.0))?;
+        Ok(Self::build(family, learned))
+    }
+
+    fn build(family: Family, learned: &Domain) -> Self {
+        let analytic = Domain::analytic();
         let (domain, eta, step, duration, placement) = match family {
             Family::Lpvds => (*learned, 1e-3, 0.01, 30.0, Placement::InStartBox),
             // 20 s: each tick integrates a Neural ODE rollout (5-35 ms), and a stalled run lasts
@@ -224,29 +317,29 @@ impl FamilySettings {
         };
         let length = domain.length();
         let learned_family = matches!(family, Family::Lpvds | Family::Node);
-        let run = RunSettings {
-            step,
-            duration,
-            // 0.05 m on the analytic families (as the closed-loop tests), 0.1 L (about 1 mm) on
-            // the learned ones, whose flow slows down near x*.
-            goal_tolerance: if learned_family {
+        // Goal 0.05 m on the analytic families (as the closed-loop tests), 0.1 L (about 1 mm) on
+        // the learned ones, whose flow slows down near x*.
+        let run = RunSettings::default()
+            .with_step(step)
+            .with_duration(duration)
+            .with_goal_tolerance(if learned_family {
                 0.1 * length
             } else {
                 0.05 * length
-            },
-            stop_at_goal: true,
-            stall_speed: 0.01 * length,
-        };
-        let sampled = (family == Family::Sampled).then_some(SampledSettings {
-            plant_step: 0.001,
-            control_period: 0.01,
-            hold: Hold::Command,
-            duration: run.duration,
-            goal_tolerance: run.goal_tolerance,
-            stop_at_goal: true,
-            stall_speed: run.stall_speed,
-        });
-        Ok(Self {
+            })
+            .with_stop_at_goal(true)
+            .with_stall_speed(0.01 * length);
+        let sampled = (family == Family::Sampled).then_some(
+            SampledSettings::default()
+                .with_plant_step(0.001)
+                .with_control_period(0.01)
+                .with_hold(Hold::Command)
+                .with_duration(run.duration)
+                .with_goal_tolerance(run.goal_tolerance)
+                .with_stop_at_goal(true)
+                .with_stall_speed(run.stall_speed),
+        );
+        Self {
             family,
             domain,
             length,
@@ -265,7 +358,7 @@ impl FamilySettings {
             sampled,
             value_gain: 1.0,
             safety_gain: 1.0,
-        })
+        }
     }
 
     /// The size range of the moving obstacle: 0.2 L to 0.5 L.
@@ -484,11 +577,12 @@ fn draw_obstacle(
 }
 
 fn draw_spiral(rng: &mut SplitMix64) -> Result<SpiralDs, Error> {
-    Ok(SpiralDs::new(SpiralSettings {
-        decay_rate: rng.range(0.2, 1.0),
-        angular_rate: rng.range(-3.0, 3.0),
-        attractor: Vector2::zeros(),
-    })?)
+    Ok(SpiralDs::new(
+        SpiralSettings::default()
+            .with_decay_rate(rng.range(0.2, 1.0))
+            .with_angular_rate(rng.range(-3.0, 3.0))
+            .with_attractor(Vector2::zeros()),
+    )?)
 }
 
 fn draw_linear(rng: &mut SplitMix64) -> Result<LinearDs<2>, Error> {

@@ -54,29 +54,26 @@ impl<D: DynamicalSystem<2>> SceneValue for RolloutValue<D, Union<Obstacle>> {
 /// The closed-form value settings: the defaults (Lyapunov-level horizon, h_eta cap, certified
 /// search) with the family's eta.
 pub fn closed_form_settings(eta: f64) -> ClosedFormSettings {
-    ClosedFormSettings {
-        horizon: Horizon {
-            rule: HorizonRule::LyapunovLevel,
-            eta,
-        },
-        ..ClosedFormSettings::default()
-    }
+    ClosedFormSettings::default().with_horizon(
+        Horizon::default()
+            .with_rule(HorizonRule::LyapunovLevel)
+            .with_eta(eta),
+    )
 }
 
 /// The rollout value settings of the learned models: those of Fig. main (b)'s exact value
 /// (Dormand-Prince at rtol 1e-6, atol 1e-9 m, two dense-output samples per step) with the
 /// family's eta.
 pub fn rollout_settings(eta: f64) -> RolloutSettings {
-    RolloutSettings {
-        horizon: Horizon {
-            rule: HorizonRule::LyapunovLevel,
-            eta,
-        },
-        relative_tolerance: 1e-6,
-        absolute_tolerance: 1e-9,
-        samples_per_step: 2,
-        ..RolloutSettings::default()
-    }
+    RolloutSettings::default()
+        .with_horizon(
+            Horizon::default()
+                .with_rule(HorizonRule::LyapunovLevel)
+                .with_eta(eta),
+        )
+        .with_relative_tolerance(1e-6)
+        .with_absolute_tolerance(1e-9)
+        .with_samples_per_step(2)
 }
 
 /// Work generic over the DS and its value function type.
@@ -98,14 +95,8 @@ pub(crate) trait Visit {
 /// moving family) every value function predicts its obstacle's motion ([`MovingObstacle`],
 /// which needs the h_eta cap off); the runner sets the velocity as the obstacle moves.
 pub(crate) fn visit<W: Visit>(ds: &SceneDs<'_>, eta: f64, predicted: bool, work: W) -> W::Output {
-    let uncapped = |s: ClosedFormSettings| ClosedFormSettings {
-        cap: HorizonCap::Off,
-        ..s
-    };
-    let uncapped_rollout = |s: RolloutSettings| RolloutSettings {
-        cap: HorizonCap::Off,
-        ..s
-    };
+    let uncapped = |s: ClosedFormSettings| s.with_cap(HorizonCap::Off);
+    let uncapped_rollout = |s: RolloutSettings| s.with_cap(HorizonCap::Off);
     let still = Vector2::zeros();
     match (ds, predicted) {
         (SceneDs::Spiral(d), false) => {

@@ -20,11 +20,12 @@ fn spiral() -> SpiralDs {
 }
 
 fn spiral_with(decay_rate: f64) -> SpiralDs {
-    SpiralDs::new(SpiralSettings {
-        decay_rate,
-        angular_rate: 2.0,
-        attractor: Vector2::zeros(),
-    })
+    SpiralDs::new(
+        SpiralSettings::default()
+            .with_decay_rate(decay_rate)
+            .with_angular_rate(2.0)
+            .with_attractor(Vector2::zeros()),
+    )
     .unwrap()
 }
 
@@ -88,13 +89,11 @@ fn lpvds_k5(c: &mut Criterion) {
     ))
     .unwrap();
     let lpv = LpvDs::new(serde_json::from_str::<LpvDsParameters<2>>(&text).unwrap()).unwrap();
-    let settings = RolloutSettings {
-        horizon: Horizon {
-            rule: HorizonRule::LyapunovLevel,
-            eta: 1e-3,
-        },
-        ..RolloutSettings::default()
-    };
+    let settings = RolloutSettings::default().with_horizon(
+        Horizon::default()
+            .with_rule(HorizonRule::LyapunovLevel)
+            .with_eta(1e-3),
+    );
     let balls: Vec<_> = [
         (-0.012, -0.008),
         (0.01, -0.012),

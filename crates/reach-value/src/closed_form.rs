@@ -24,6 +24,7 @@ pub const MAX_REFINEMENTS: usize = 1 << 24;
 
 /// Settings of [`ClosedFormValue`].
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[non_exhaustive]
 pub struct ClosedFormSettings {
     /// The truncation horizon T(x).
     pub horizon: Horizon,
@@ -56,6 +57,44 @@ impl Default for ClosedFormSettings {
             value_tolerance: 1e-7,
             max_refinements: 10_000,
         }
+    }
+}
+
+impl ClosedFormSettings {
+    /// These settings with [`ClosedFormSettings::horizon`] set to `horizon`.
+    pub fn with_horizon(mut self, horizon: Horizon) -> Self {
+        self.horizon = horizon;
+        self
+    }
+    /// These settings with [`ClosedFormSettings::cap`] set to `cap`.
+    pub fn with_cap(mut self, cap: HorizonCap) -> Self {
+        self.cap = cap;
+        self
+    }
+    /// These settings with [`ClosedFormSettings::grid_intervals`] set to `grid_intervals`.
+    pub fn with_grid_intervals(mut self, grid_intervals: usize) -> Self {
+        self.grid_intervals = grid_intervals;
+        self
+    }
+    /// These settings with [`ClosedFormSettings::time_tolerance`] set to `time_tolerance`.
+    pub fn with_time_tolerance(mut self, time_tolerance: f64) -> Self {
+        self.time_tolerance = time_tolerance;
+        self
+    }
+    /// These settings with [`ClosedFormSettings::tie_tolerance`] set to `tie_tolerance`.
+    pub fn with_tie_tolerance(mut self, tie_tolerance: f64) -> Self {
+        self.tie_tolerance = tie_tolerance;
+        self
+    }
+    /// These settings with [`ClosedFormSettings::value_tolerance`] set to `value_tolerance`.
+    pub fn with_value_tolerance(mut self, value_tolerance: f64) -> Self {
+        self.value_tolerance = value_tolerance;
+        self
+    }
+    /// These settings with [`ClosedFormSettings::max_refinements`] set to `max_refinements`.
+    pub fn with_max_refinements(mut self, max_refinements: usize) -> Self {
+        self.max_refinements = max_refinements;
+        self
     }
 }
 
@@ -552,11 +591,12 @@ mod tests {
 
     #[test]
     fn relative_path_bounds_are_bounds() {
-        let spiral = SpiralDs::new(SpiralSettings {
-            decay_rate: 0.3,
-            angular_rate: 2.0,
-            attractor: Vector2::zeros(),
-        })
+        let spiral = SpiralDs::new(
+            SpiralSettings::default()
+                .with_decay_rate(0.3)
+                .with_angular_rate(2.0)
+                .with_attractor(Vector2::zeros()),
+        )
         .unwrap();
         let linear = LinearDs::new(Matrix2::new(-1.0, 3.0, 0.0, -2.0), Vector2::zeros()).unwrap();
         let ball = Ball::new(Vector2::new(1.0, -0.5), 0.4).unwrap();

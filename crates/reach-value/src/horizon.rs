@@ -37,6 +37,7 @@ pub enum HorizonCap {
 /// The truncation horizon: a rule and the radius eta of the ball around x* that the rollout must
 /// have entered (Assumption 2).
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[non_exhaustive]
 pub struct Horizon {
     /// The formula for T(x).
     pub rule: HorizonRule,
@@ -45,12 +46,25 @@ pub struct Horizon {
 }
 
 impl Default for Horizon {
-    /// The Lyapunov-level rule with eta = 0.01.
+    /// The Lyapunov-level rule with eta = 0.01 (state length unit), the paper's experiments.
     fn default() -> Self {
         Self {
             rule: HorizonRule::LyapunovLevel,
             eta: 0.01,
         }
+    }
+}
+
+impl Horizon {
+    /// This horizon with [`Horizon::rule`] set to `rule`.
+    pub fn with_rule(mut self, rule: HorizonRule) -> Self {
+        self.rule = rule;
+        self
+    }
+    /// This horizon with [`Horizon::eta`] set to `eta` (state length unit).
+    pub fn with_eta(mut self, eta: f64) -> Self {
+        self.eta = eta;
+        self
     }
 }
 

@@ -16,6 +16,7 @@ pub const MAX_BOUNDARY_SAMPLES: usize = 1 << 16;
 
 /// Settings of the latent obstacle image.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[non_exhaustive]
 pub struct LatentObstacleSettings {
     /// Samples on the obstacle boundary, 3 to [`MAX_BOUNDARY_SAMPLES`]; more samples shrink
     /// the inflation (proportional to the spacing) at a construction cost linear in them.
@@ -23,10 +24,19 @@ pub struct LatentObstacleSettings {
 }
 
 impl Default for LatentObstacleSettings {
+    /// 2048 boundary samples, the setting of Fig. "main" (d)-(e).
     fn default() -> Self {
         Self {
             boundary_samples: 2048,
         }
+    }
+}
+
+impl LatentObstacleSettings {
+    /// These settings with [`LatentObstacleSettings::boundary_samples`] set to `boundary_samples`.
+    pub fn with_boundary_samples(mut self, boundary_samples: usize) -> Self {
+        self.boundary_samples = boundary_samples;
+        self
     }
 }
 

@@ -47,7 +47,7 @@
 //! use nalgebra::Vector2;
 //! use reach_value::{ClosedFormSettings, ClosedFormValue, ValueFunction};
 //!
-//! let ds = SpiralDs::new(SpiralSettings { decay_rate: 0.5, angular_rate: 2.0, attractor: Vector2::zeros() })?;
+//! let ds = SpiralDs::new(SpiralSettings::default().with_decay_rate(0.5).with_angular_rate(2.0))?;
 //! let obstacle = Ball::new(Vector2::new(0.0, -1.0), 0.3)?;
 //! let v = ClosedFormValue::new(ds, obstacle, ClosedFormSettings::default())?;
 //! // Starting on the obstacle's far side, the clockwise spiral runs through it: unsafe.
@@ -184,6 +184,24 @@ impl<const N: usize, T: ValueFunction<N> + ?Sized> ValueFunction<N> for &T {
     }
 }
 
+impl<const N: usize, T: ValueFunction<N> + ?Sized> ValueFunction<N> for Box<T> {
+    fn evaluate(&self, x: &SVector<f64, N>) -> Result<ValueSample<N>, Error> {
+        (**self).evaluate(x)
+    }
+    fn evaluate_timed(&self, x: &SVector<f64, N>) -> Result<TimedSample<N>, Error> {
+        (**self).evaluate_timed(x)
+    }
+}
+
+impl<const N: usize, T: ValueFunction<N> + ?Sized> ValueFunction<N> for std::sync::Arc<T> {
+    fn evaluate(&self, x: &SVector<f64, N>) -> Result<ValueSample<N>, Error> {
+        (**self).evaluate(x)
+    }
+    fn evaluate_timed(&self, x: &SVector<f64, N>) -> Result<TimedSample<N>, Error> {
+        (**self).evaluate_timed(x)
+    }
+}
+
 /// V, grad V and dV/dt: a sample of a value function whose obstacle may move (docs/math.md,
 /// "Moving obstacles").
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -215,6 +233,34 @@ pub trait ValueInputs<const N: usize> {
 }
 
 impl<const N: usize, T: ValueInputs<N> + ?Sized> ValueInputs<N> for &T {
+    type Ds = T::Ds;
+    type Safety = T::Safety;
+    fn ds(&self) -> &Self::Ds {
+        (**self).ds()
+    }
+    fn safety(&self) -> &Self::Safety {
+        (**self).safety()
+    }
+    fn obstacle_velocity(&self) -> SVector<f64, N> {
+        (**self).obstacle_velocity()
+    }
+}
+
+impl<const N: usize, T: ValueInputs<N> + ?Sized> ValueInputs<N> for Box<T> {
+    type Ds = T::Ds;
+    type Safety = T::Safety;
+    fn ds(&self) -> &Self::Ds {
+        (**self).ds()
+    }
+    fn safety(&self) -> &Self::Safety {
+        (**self).safety()
+    }
+    fn obstacle_velocity(&self) -> SVector<f64, N> {
+        (**self).obstacle_velocity()
+    }
+}
+
+impl<const N: usize, T: ValueInputs<N> + ?Sized> ValueInputs<N> for std::sync::Arc<T> {
     type Ds = T::Ds;
     type Safety = T::Safety;
     fn ds(&self) -> &Self::Ds {

@@ -23,6 +23,7 @@ pub const MAX_STEPS: usize = 10_000_000;
 
 /// Settings of [`RolloutValue`].
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[non_exhaustive]
 pub struct RolloutSettings {
     /// The truncation horizon T(x).
     pub horizon: Horizon,
@@ -64,6 +65,59 @@ impl Default for RolloutSettings {
             max_refinements: 10_000,
             max_steps: 100_000,
         }
+    }
+}
+
+impl RolloutSettings {
+    /// These settings with [`RolloutSettings::horizon`] set to `horizon`.
+    pub fn with_horizon(mut self, horizon: Horizon) -> Self {
+        self.horizon = horizon;
+        self
+    }
+    /// These settings with [`RolloutSettings::cap`] set to `cap`.
+    pub fn with_cap(mut self, cap: HorizonCap) -> Self {
+        self.cap = cap;
+        self
+    }
+    /// These settings with [`RolloutSettings::relative_tolerance`] set to `relative_tolerance`.
+    pub fn with_relative_tolerance(mut self, relative_tolerance: f64) -> Self {
+        self.relative_tolerance = relative_tolerance;
+        self
+    }
+    /// These settings with [`RolloutSettings::absolute_tolerance`] set to `absolute_tolerance`.
+    pub fn with_absolute_tolerance(mut self, absolute_tolerance: f64) -> Self {
+        self.absolute_tolerance = absolute_tolerance;
+        self
+    }
+    /// These settings with [`RolloutSettings::samples_per_step`] set to `samples_per_step`.
+    pub fn with_samples_per_step(mut self, samples_per_step: usize) -> Self {
+        self.samples_per_step = samples_per_step;
+        self
+    }
+    /// These settings with [`RolloutSettings::time_tolerance`] set to `time_tolerance`.
+    pub fn with_time_tolerance(mut self, time_tolerance: f64) -> Self {
+        self.time_tolerance = time_tolerance;
+        self
+    }
+    /// These settings with [`RolloutSettings::tie_tolerance`] set to `tie_tolerance`.
+    pub fn with_tie_tolerance(mut self, tie_tolerance: f64) -> Self {
+        self.tie_tolerance = tie_tolerance;
+        self
+    }
+    /// These settings with [`RolloutSettings::value_tolerance`] set to `value_tolerance`.
+    pub fn with_value_tolerance(mut self, value_tolerance: f64) -> Self {
+        self.value_tolerance = value_tolerance;
+        self
+    }
+    /// These settings with [`RolloutSettings::max_refinements`] set to `max_refinements`.
+    pub fn with_max_refinements(mut self, max_refinements: usize) -> Self {
+        self.max_refinements = max_refinements;
+        self
+    }
+    /// These settings with [`RolloutSettings::max_steps`] set to `max_steps`.
+    pub fn with_max_steps(mut self, max_steps: usize) -> Self {
+        self.max_steps = max_steps;
+        self
     }
 }
 
@@ -819,11 +873,12 @@ mod tests {
 
     #[test]
     fn relative_path_bounds_are_bounds() {
-        let spiral = SpiralDs::new(SpiralSettings {
-            decay_rate: 0.3,
-            angular_rate: 2.0,
-            attractor: Vector2::zeros(),
-        })
+        let spiral = SpiralDs::new(
+            SpiralSettings::default()
+                .with_decay_rate(0.3)
+                .with_angular_rate(2.0)
+                .with_attractor(Vector2::zeros()),
+        )
         .unwrap();
         let linear = LinearDs::new(Matrix2::new(-1.0, 3.0, 0.0, -2.0), Vector2::zeros()).unwrap();
         let ball = Ball::new(Vector2::new(1.0, -0.5), 0.4).unwrap();

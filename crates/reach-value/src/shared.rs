@@ -45,7 +45,7 @@ pub const MAX_OBSTACLES: usize = 16;
 /// use nalgebra::Vector2;
 /// use reach_value::{RolloutSettings, RolloutValue, RolloutValues, ValueFunction};
 ///
-/// let ds = SpiralDs::new(SpiralSettings { decay_rate: 0.5, angular_rate: 2.0, attractor: Vector2::zeros() })?;
+/// let ds = SpiralDs::new(SpiralSettings::default().with_decay_rate(0.5).with_angular_rate(2.0))?;
 /// let balls = vec![
 ///     Ball::new(Vector2::new(0.0, -1.0), 0.3)?,
 ///     Ball::new(Vector2::new(1.2, 0.6), 0.3)?,

@@ -74,6 +74,7 @@ pub struct SoftminBracket {
 
 /// Settings of [`SoftminValue`].
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[non_exhaustive]
 pub struct SoftminSettings {
     /// The horizon T(x); the samples are tau_k = k T(x) / (n - 1).
     pub horizon: Horizon,
@@ -81,6 +82,37 @@ pub struct SoftminSettings {
     pub samples: usize,
     /// beta > 0: sharpness (1 / length unit); the gap to the sampled minimum is at most ln(n)/beta.
     pub sharpness: f64,
+}
+
+impl Default for SoftminSettings {
+    /// [`Horizon::default`], n = 200 samples, beta = 40 per length unit (ln(n)/beta = 0.13 length
+    /// units at most between the softmin term and the sampled minimum; raise beta for a tighter
+    /// bound).
+    fn default() -> Self {
+        Self {
+            horizon: Horizon::default(),
+            samples: 200,
+            sharpness: 40.0,
+        }
+    }
+}
+
+impl SoftminSettings {
+    /// These settings with [`SoftminSettings::horizon`] set to `horizon`.
+    pub fn with_horizon(mut self, horizon: Horizon) -> Self {
+        self.horizon = horizon;
+        self
+    }
+    /// These settings with [`SoftminSettings::samples`] set to `samples`.
+    pub fn with_samples(mut self, samples: usize) -> Self {
+        self.samples = samples;
+        self
+    }
+    /// These settings with [`SoftminSettings::sharpness`] set to `sharpness`.
+    pub fn with_sharpness(mut self, sharpness: f64) -> Self {
+        self.sharpness = sharpness;
+        self
+    }
 }
 
 /// The softmin value of the paper's Sec. "SE(3) Reachability", made sound (docs/math.md, "Softmin

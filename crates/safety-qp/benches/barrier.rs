@@ -22,11 +22,12 @@ fn ring(n: usize, radius: f64, centre: Vector2<f64>) -> Vec<Vector2<f64>> {
 }
 
 fn bench(c: &mut Criterion) {
-    let ds = SpiralDs::new(SpiralSettings {
-        decay_rate: 0.5,
-        angular_rate: 2.0,
-        attractor: Vector2::zeros(),
-    })
+    let ds = SpiralDs::new(
+        SpiralSettings::default()
+            .with_decay_rate(0.5)
+            .with_angular_rate(2.0)
+            .with_attractor(Vector2::zeros()),
+    )
     .unwrap();
     let balls: Vec<_> = [
         (0.0, -1.0),
@@ -65,13 +66,11 @@ fn bench(c: &mut Criterion) {
     ))
     .unwrap();
     let lpv = LpvDs::new(serde_json::from_str::<LpvDsParameters<2>>(&text).unwrap()).unwrap();
-    let settings = RolloutSettings {
-        horizon: Horizon {
-            rule: HorizonRule::LyapunovLevel,
-            eta: 1e-3,
-        },
-        ..RolloutSettings::default()
-    };
+    let settings = RolloutSettings::default().with_horizon(
+        Horizon::default()
+            .with_rule(HorizonRule::LyapunovLevel)
+            .with_eta(1e-3),
+    );
     let lpv_balls: Vec<_> = [
         (-0.012, -0.008),
         (0.01, -0.012),

@@ -24,11 +24,12 @@ fn states() -> Vec<Vector2<f64>> {
 }
 
 fn bench(c: &mut Criterion) {
-    let ds = SpiralDs::new(SpiralSettings {
-        decay_rate: 0.5,
-        angular_rate: 2.0,
-        attractor: Vector2::zeros(),
-    })
+    let ds = SpiralDs::new(
+        SpiralSettings::default()
+            .with_decay_rate(0.5)
+            .with_angular_rate(2.0)
+            .with_attractor(Vector2::zeros()),
+    )
     .unwrap();
     let ball = Ball::new(Vector2::new(0.0, -1.0), 0.3).unwrap();
     let value = ClosedFormValue::new(ds.clone(), ball, ClosedFormSettings::default()).unwrap();
@@ -38,11 +39,10 @@ fn bench(c: &mut Criterion) {
         ds.clone(),
         &value,
         ball,
-        StackedSettings {
-            value_gain: 1.0,
-            safety_gain: 1.0,
-            infeasible: InfeasiblePolicy::Priority,
-        },
+        StackedSettings::default()
+            .with_value_gain(1.0)
+            .with_safety_gain(1.0)
+            .with_infeasible(InfeasiblePolicy::Priority),
     )
     .unwrap();
     g.bench_function("stacked_spiral_closed_form", |b| {
@@ -52,12 +52,11 @@ fn bench(c: &mut Criterion) {
             black_box(stacked.filter(black_box(&xs[i])).unwrap())
         })
     });
-    let lyap_settings = LyapunovSlackSettings {
-        value_gain: 1.0,
-        lyapunov_gain: 0.5,
-        slack_weight: 10.0,
-        infeasible: InfeasiblePolicy::Priority,
-    };
+    let lyap_settings = LyapunovSlackSettings::default()
+        .with_value_gain(1.0)
+        .with_lyapunov_gain(0.5)
+        .with_slack_weight(10.0)
+        .with_infeasible(InfeasiblePolicy::Priority);
     let lyap = LyapunovSlackFilter::new(ds.clone(), &value, ball, lyap_settings).unwrap();
     g.bench_function("lyapunov_slack_exact", |b| {
         let mut i = 0;
@@ -94,9 +93,7 @@ fn bench(c: &mut Criterion) {
     let circle = ModulationFilter::new(
         ds.clone(),
         vec![ball],
-        ModulationSettings {
-            tail_effect: TailEffect::Removed,
-        },
+        ModulationSettings::default().with_tail_effect(TailEffect::Removed),
     )
     .unwrap();
     g.bench_function("modulation_circle", |b| {
@@ -119,9 +116,7 @@ fn bench(c: &mut Criterion) {
     let star = ModulationFilter::new(
         ds.clone(),
         vec![star],
-        ModulationSettings {
-            tail_effect: TailEffect::Removed,
-        },
+        ModulationSettings::default().with_tail_effect(TailEffect::Removed),
     )
     .unwrap();
     g.bench_function("modulation_star", |b| {

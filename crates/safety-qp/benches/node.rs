@@ -25,11 +25,12 @@ fn fixture<T: serde::de::DeserializeOwned>(name: &str) -> T {
     serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
 }
 
-const STACKED: StackedSettings = StackedSettings {
-    value_gain: 1.0,
-    safety_gain: 1.0,
-    infeasible: InfeasiblePolicy::Priority,
-};
+fn stacked_settings() -> StackedSettings {
+    StackedSettings::default()
+        .with_value_gain(1.0)
+        .with_safety_gain(1.0)
+        .with_infeasible(InfeasiblePolicy::Priority)
+}
 
 /// States over the JShape map, some near the obstacle.
 fn states() -> Vec<Vector2<f64>> {
@@ -73,30 +74,20 @@ fn bench(c: &mut Criterion) {
             black_box(learned.evaluate(x).unwrap());
         }))
     });
-    let horizon = Horizon {
-        rule: HorizonRule::LyapunovLevel,
-        eta: 1e-3,
-    };
-    let tight = RolloutValue::new(
-        &ds,
-        ball,
-        RolloutSettings {
-            horizon,
-            ..RolloutSettings::default()
-        },
-    )
-    .unwrap();
+    let horizon = Horizon::default()
+        .with_rule(HorizonRule::LyapunovLevel)
+        .with_eta(1e-3);
+    let tight =
+        RolloutValue::new(&ds, ball, RolloutSettings::default().with_horizon(horizon)).unwrap();
     // The setting of reproduce-paper's exact V (targets and held-out grid).
     let figure = RolloutValue::new(
         &ds,
         ball,
-        RolloutSettings {
-            horizon,
-            relative_tolerance: 1e-6,
-            absolute_tolerance: 1e-9,
-            samples_per_step: 2,
-            ..RolloutSettings::default()
-        },
+        RolloutSettings::default()
+            .with_horizon(horizon)
+            .with_relative_tolerance(1e-6)
+            .with_absolute_tolerance(1e-9)
+            .with_samples_per_step(2),
     )
     .unwrap();
     g.sample_size(20);
@@ -111,27 +102,25 @@ fn bench(c: &mut Criterion) {
         }))
     });
     g.sample_size(100);
-    let stacked = StackedFilter::new(&ds, &learned, ball, STACKED).unwrap();
+    let stacked = StackedFilter::new(&ds, &learned, ball, stacked_settings()).unwrap();
     let last_layer = LastLayerFilter::new(
         &ds,
         &learned,
         ball,
-        LastLayerSettings {
-            value_gain: 1.0,
-            infeasible: InfeasiblePolicy::Priority,
-        },
+        LastLayerSettings::default()
+            .with_value_gain(1.0)
+            .with_infeasible(InfeasiblePolicy::Priority),
     )
     .unwrap();
     let slack = LyapunovSlackFilter::new(
         &ds,
         &learned,
         ball,
-        LyapunovSlackSettings {
-            value_gain: 1.0,
-            lyapunov_gain: ds.certificate().decay_rate(),
-            slack_weight: 10.0,
-            infeasible: InfeasiblePolicy::Priority,
-        },
+        LyapunovSlackSettings::default()
+            .with_value_gain(1.0)
+            .with_lyapunov_gain(ds.certificate().decay_rate())
+            .with_slack_weight(10.0)
+            .with_infeasible(InfeasiblePolicy::Priority),
     )
     .unwrap();
     let filters: [(&str, &dyn SafetyFilter<2>); 3] = [
@@ -146,7 +135,7 @@ fn bench(c: &mut Criterion) {
             }))
         });
     }
-    let exact_stacked = StackedFilter::new(&ds, &figure, ball, STACKED).unwrap();
+    let exact_stacked = StackedFilter::new(&ds, &figure, ball, stacked_settings()).unwrap();
     g.sample_size(20);
     g.bench_function("tick_stacked_exact_v_rtol1e-6", |b| {
         b.iter(cycle(&xs, |x| {

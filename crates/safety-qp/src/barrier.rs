@@ -30,11 +30,20 @@ const MAX_CORRECTION: f64 = 10.0;
 /// The Lyapunov condition of Eq. (qp-safety1), relaxed by a slack:
 /// grad V_L . (f + u) + alpha_VL V_L <= delta, delta >= 0, at a cost w delta^2.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[non_exhaustive]
 pub struct LyapunovSlack {
     /// alpha_VL > 0 (1/s).
     pub gain: f64,
     /// w > 0 (units of u^2 / delta^2).
     pub weight: f64,
+}
+
+impl LyapunovSlack {
+    /// The slack row with alpha_VL = `gain` (1/s) and w = `weight` (checked when the filter is
+    /// built).
+    pub fn new(gain: f64, weight: f64) -> Self {
+        Self { gain, weight }
+    }
 }
 
 /// How [`BarrierFilter`] leaves {V < 0} (docs/math.md, "Recovery from V < 0").
@@ -69,6 +78,7 @@ impl Default for Recovery {
 
 /// Settings of [`Recovery::Escape`].
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[non_exhaustive]
 pub struct Escape {
     /// The clearance h (length unit) at which the boundary is followed: finite and larger than the
     /// filter's `safety_margin` (the h rows hold h_i >= margin). Default 0.02.
@@ -81,11 +91,26 @@ pub struct Escape {
 }
 
 impl Default for Escape {
+    /// Clearance 0.02 length units, speed at most 1 length unit / s (the liveness benchmark's and
+    /// the figures' escape).
     fn default() -> Self {
         Escape {
             clearance: 0.02,
             max_speed: 1.0,
         }
+    }
+}
+
+impl Escape {
+    /// This escape with [`Escape::clearance`] set to `clearance` (length unit).
+    pub fn with_clearance(mut self, clearance: f64) -> Self {
+        self.clearance = clearance;
+        self
+    }
+    /// This escape with [`Escape::max_speed`] set to `max_speed` (length unit / s).
+    pub fn with_max_speed(mut self, max_speed: f64) -> Self {
+        self.max_speed = max_speed;
+        self
     }
 }
 
@@ -95,6 +120,7 @@ const BLOCKED_PROGRESS: f64 = 0.5;
 
 /// Settings of [`BarrierFilter`]; `Default` is the project's default filter.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[non_exhaustive]
 pub struct BarrierSettings {
     /// alpha_V > 0 (1/s): grad V_i . (f + u) + alpha_V V_i >= 0 for every obstacle i.
     pub value_gain: f64,
@@ -128,6 +154,39 @@ impl Default for BarrierSettings {
             recovery: Recovery::default(),
             infeasible: InfeasiblePolicy::Priority,
         }
+    }
+}
+
+impl BarrierSettings {
+    /// These settings with [`BarrierSettings::value_gain`] set to `value_gain`.
+    pub fn with_value_gain(mut self, value_gain: f64) -> Self {
+        self.value_gain = value_gain;
+        self
+    }
+    /// These settings with [`BarrierSettings::safety_gain`] set to `safety_gain`.
+    pub fn with_safety_gain(mut self, safety_gain: f64) -> Self {
+        self.safety_gain = safety_gain;
+        self
+    }
+    /// These settings with [`BarrierSettings::safety_margin`] set to `safety_margin`.
+    pub fn with_safety_margin(mut self, safety_margin: f64) -> Self {
+        self.safety_margin = safety_margin;
+        self
+    }
+    /// These settings with [`BarrierSettings::lyapunov`] set to `lyapunov`.
+    pub fn with_lyapunov(mut self, lyapunov: Option<LyapunovSlack>) -> Self {
+        self.lyapunov = lyapunov;
+        self
+    }
+    /// These settings with [`BarrierSettings::recovery`] set to `recovery`.
+    pub fn with_recovery(mut self, recovery: Recovery) -> Self {
+        self.recovery = recovery;
+        self
+    }
+    /// These settings with [`BarrierSettings::infeasible`] set to `infeasible`.
+    pub fn with_infeasible(mut self, infeasible: InfeasiblePolicy) -> Self {
+        self.infeasible = infeasible;
+        self
     }
 }
 

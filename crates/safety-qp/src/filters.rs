@@ -76,6 +76,18 @@ impl<const N: usize, T: SafetyFilter<N> + ?Sized> SafetyFilter<N> for &T {
     }
 }
 
+impl<const N: usize, T: SafetyFilter<N> + ?Sized> SafetyFilter<N> for Box<T> {
+    fn filter(&self, x: &SVector<f64, N>) -> Result<FilterOutcome<N>, Error> {
+        (**self).filter(x)
+    }
+}
+
+impl<const N: usize, T: SafetyFilter<N> + ?Sized> SafetyFilter<N> for std::sync::Arc<T> {
+    fn filter(&self, x: &SVector<f64, N>) -> Result<FilterOutcome<N>, Error> {
+        (**self).filter(x)
+    }
+}
+
 pub(crate) fn check_gain(what: &'static str, gain: f64) -> Result<(), Error> {
     if !gain.is_finite() {
         return Err(Error::NotFinite { what });
@@ -253,11 +265,35 @@ impl<const N: usize, D: DynamicalSystem<N>, S: SafetyFunction<N>> SafetyFilter<N
 
 /// Settings of [`CbfOnV`].
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[non_exhaustive]
 pub struct CbfOnVSettings {
     /// alpha_V > 0 (1/s): the barrier gain of grad V . (f + u) + alpha_V V >= 0.
     pub value_gain: f64,
     /// Fallback when grad V = 0 and the constraint is violated.
     pub infeasible: InfeasiblePolicy,
+}
+
+impl Default for CbfOnVSettings {
+    /// The paper's experiments: alpha_V = 1 1/s, [`InfeasiblePolicy::Priority`].
+    fn default() -> Self {
+        Self {
+            value_gain: 1.0,
+            infeasible: InfeasiblePolicy::Priority,
+        }
+    }
+}
+
+impl CbfOnVSettings {
+    /// These settings with [`CbfOnVSettings::value_gain`] set to `value_gain`.
+    pub fn with_value_gain(mut self, value_gain: f64) -> Self {
+        self.value_gain = value_gain;
+        self
+    }
+    /// These settings with [`CbfOnVSettings::infeasible`] set to `infeasible`.
+    pub fn with_infeasible(mut self, infeasible: InfeasiblePolicy) -> Self {
+        self.infeasible = infeasible;
+        self
+    }
 }
 
 /// The paper's filter, Eq. (qp-safety): min ||u||^2 s.t. grad V . (f + u) + alpha_V V >= 0, by the
@@ -309,6 +345,7 @@ where
 
 /// Settings of [`StackedFilter`].
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[non_exhaustive]
 pub struct StackedSettings {
     /// alpha_V > 0 (1/s) of the CBF on V.
     pub value_gain: f64,
@@ -316,6 +353,35 @@ pub struct StackedSettings {
     pub safety_gain: f64,
     /// Fallback when the two constraints are incompatible (default: keep CBF-on-h).
     pub infeasible: InfeasiblePolicy,
+}
+
+impl Default for StackedSettings {
+    /// The paper's figures: alpha_V = alpha_h = 1 1/s, [`InfeasiblePolicy::Priority`].
+    fn default() -> Self {
+        Self {
+            value_gain: 1.0,
+            safety_gain: 1.0,
+            infeasible: InfeasiblePolicy::Priority,
+        }
+    }
+}
+
+impl StackedSettings {
+    /// These settings with [`StackedSettings::value_gain`] set to `value_gain`.
+    pub fn with_value_gain(mut self, value_gain: f64) -> Self {
+        self.value_gain = value_gain;
+        self
+    }
+    /// These settings with [`StackedSettings::safety_gain`] set to `safety_gain`.
+    pub fn with_safety_gain(mut self, safety_gain: f64) -> Self {
+        self.safety_gain = safety_gain;
+        self
+    }
+    /// These settings with [`StackedSettings::infeasible`] set to `infeasible`.
+    pub fn with_infeasible(mut self, infeasible: InfeasiblePolicy) -> Self {
+        self.infeasible = infeasible;
+        self
+    }
 }
 
 /// The stacked filter of Sec. "Saddle point removal": min ||u||^2 s.t. grad h . (f + u) +
@@ -375,6 +441,7 @@ where
 
 /// Settings of [`LyapunovSlackFilter`].
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[non_exhaustive]
 pub struct LyapunovSlackSettings {
     /// alpha_V > 0 (1/s) of the CBF on V.
     pub value_gain: f64,
@@ -384,6 +451,43 @@ pub struct LyapunovSlackSettings {
     pub slack_weight: f64,
     /// Fallback when the CBF on V cannot hold.
     pub infeasible: InfeasiblePolicy,
+}
+
+impl Default for LyapunovSlackSettings {
+    /// The paper's LASA panel (b): alpha_V = 1 1/s, w = 10, [`InfeasiblePolicy::Priority`];
+    /// alpha_VL = 1 1/s here, where the panel takes the DS's certified decay rate alpha_L (set
+    /// `lyapunov_gain` to it: [`LyapunovSlackSettings::with_lyapunov_gain`]).
+    fn default() -> Self {
+        Self {
+            value_gain: 1.0,
+            lyapunov_gain: 1.0,
+            slack_weight: 10.0,
+            infeasible: InfeasiblePolicy::Priority,
+        }
+    }
+}
+
+impl LyapunovSlackSettings {
+    /// These settings with [`LyapunovSlackSettings::value_gain`] set to `value_gain`.
+    pub fn with_value_gain(mut self, value_gain: f64) -> Self {
+        self.value_gain = value_gain;
+        self
+    }
+    /// These settings with [`LyapunovSlackSettings::lyapunov_gain`] set to `lyapunov_gain`.
+    pub fn with_lyapunov_gain(mut self, lyapunov_gain: f64) -> Self {
+        self.lyapunov_gain = lyapunov_gain;
+        self
+    }
+    /// These settings with [`LyapunovSlackSettings::slack_weight`] set to `slack_weight`.
+    pub fn with_slack_weight(mut self, slack_weight: f64) -> Self {
+        self.slack_weight = slack_weight;
+        self
+    }
+    /// These settings with [`LyapunovSlackSettings::infeasible`] set to `infeasible`.
+    pub fn with_infeasible(mut self, infeasible: InfeasiblePolicy) -> Self {
+        self.infeasible = infeasible;
+        self
+    }
 }
 
 /// Eq. (qp-safety1): min ||u||^2 / 2 + w delta^2 s.t. grad V . (f + u) + alpha_V V >= 0,
@@ -474,9 +578,25 @@ where
 
 /// Settings of [`CbfOnH`].
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[non_exhaustive]
 pub struct CbfOnHSettings {
     /// alpha_h > 0 (1/s) of grad h . (f + u) + alpha_h h >= 0.
     pub safety_gain: f64,
+}
+
+impl Default for CbfOnHSettings {
+    /// The paper's figures: alpha_h = 1 1/s.
+    fn default() -> Self {
+        Self { safety_gain: 1.0 }
+    }
+}
+
+impl CbfOnHSettings {
+    /// These settings with [`CbfOnHSettings::safety_gain`] set to `safety_gain`.
+    pub fn with_safety_gain(mut self, safety_gain: f64) -> Self {
+        self.safety_gain = safety_gain;
+        self
+    }
 }
 
 /// The geometric baseline (Sec. "Geometric CBF"): min ||u||^2 s.t. grad h . (f + u) + alpha_h h >= 0,

@@ -14,12 +14,36 @@ use reach_value::ValueFunction;
 
 /// Settings of [`LastLayerFilter`].
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[non_exhaustive]
 pub struct LastLayerSettings {
     /// alpha_V > 0 (1/s) of Eq. node-cbf.
     pub value_gain: f64,
     /// What to do when Eqs. node-clf and node-cbf cannot both hold: `Priority` keeps node-cbf
     /// (safety before the decay rate), `Stop` commands zero velocity.
     pub infeasible: InfeasiblePolicy,
+}
+
+impl Default for LastLayerSettings {
+    /// The paper's LASA panel (b): alpha_V = 1 1/s, node-cbf kept when infeasible.
+    fn default() -> Self {
+        Self {
+            value_gain: 1.0,
+            infeasible: InfeasiblePolicy::Priority,
+        }
+    }
+}
+
+impl LastLayerSettings {
+    /// These settings with [`LastLayerSettings::value_gain`] set to `value_gain`.
+    pub fn with_value_gain(mut self, value_gain: f64) -> Self {
+        self.value_gain = value_gain;
+        self
+    }
+    /// These settings with [`LastLayerSettings::infeasible`] set to `infeasible`.
+    pub fn with_infeasible(mut self, infeasible: InfeasiblePolicy) -> Self {
+        self.infeasible = infeasible;
+        self
+    }
 }
 
 /// Eqs. node-clf / node-cbf: min ||theta - theta_dagger||^2 over the last-layer weights theta = W_K

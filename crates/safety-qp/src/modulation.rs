@@ -32,9 +32,27 @@ pub enum TailEffect {
 
 /// Settings of [`ModulationFilter`].
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[non_exhaustive]
 pub struct ModulationSettings {
     /// Each obstacle's factor while the flow moves away from it (see [`TailEffect`]).
     pub tail_effect: TailEffect,
+}
+
+impl Default for ModulationSettings {
+    /// The paper's modulation: [`TailEffect::Unmodulated`].
+    fn default() -> Self {
+        Self {
+            tail_effect: TailEffect::Unmodulated,
+        }
+    }
+}
+
+impl ModulationSettings {
+    /// These settings with [`ModulationSettings::tail_effect`] set to `tail_effect`.
+    pub fn with_tail_effect(mut self, tail_effect: TailEffect) -> Self {
+        self.tail_effect = tail_effect;
+        self
+    }
 }
 
 /// x_dot = M(x) f(x) with M = E D E^-1 per obstacle (paper, Sec. "Modulation"), in the convention

@@ -2,6 +2,7 @@
 //! stacked CBF-on-V + hard CBF-on-h (paper, Sec. "Saddle Point Removal").
 
 use super::scenario::{path_json, raster, round9, run_json};
+use super::settings::{gains, SAFETY_GAIN};
 use super::Produced;
 use crate::plot::{Arrangement, Figure, Line, MapPanel, Marker, MarkerKind, Panel};
 use anyhow::Result;
@@ -12,8 +13,8 @@ use nalgebra::{Matrix2, Vector2};
 use plotters::style::RGBColor;
 use reach_value::{ClosedFormSettings, ClosedFormValue, Grid};
 use safety_qp::{
-    CbfOnH, CbfOnHSettings, InfeasiblePolicy, ModulationFilter, ModulationSettings, SafetyFilter,
-    StackedFilter, StackedSettings, TailEffect,
+    CbfOnH, CbfOnHSettings, ModulationFilter, ModulationSettings, SafetyFilter, StackedFilter,
+    TailEffect,
 };
 use serde_json::{json, Map, Value};
 
@@ -47,21 +48,13 @@ pub fn starts(star: &StarShape) -> (Vec<Vector2<f64>>, Vec<Vector2<f64>>) {
     (far, surface)
 }
 
-const GAINS: StackedSettings = StackedSettings {
-    value_gain: 1.0,
-    safety_gain: 1.0,
-    infeasible: InfeasiblePolicy::Priority,
-};
-const SAFETY_GAIN: f64 = 1.0;
-
 fn settings() -> RunSettings {
-    RunSettings {
-        step: 0.005,
-        duration: 30.0,
-        goal_tolerance: 0.05,
-        stop_at_goal: true,
-        stall_speed: 1e-2,
-    }
+    RunSettings::default()
+        .with_step(0.005)
+        .with_duration(30.0)
+        .with_goal_tolerance(0.05)
+        .with_stop_at_goal(true)
+        .with_stall_speed(1e-2)
 }
 
 /// One method's runs.
@@ -114,19 +107,15 @@ pub fn runs() -> Result<Vec<MethodRuns>> {
     let modulation = ModulationFilter::new(
         &ds,
         vec![star],
-        ModulationSettings {
-            tail_effect: TailEffect::Removed,
-        },
+        ModulationSettings::default().with_tail_effect(TailEffect::Removed),
     )?;
     let on_h = CbfOnH::new(
         &ds,
         star,
-        CbfOnHSettings {
-            safety_gain: SAFETY_GAIN,
-        },
+        CbfOnHSettings::default().with_safety_gain(SAFETY_GAIN),
     )?;
     let value = ClosedFormValue::new(&ds, star, ClosedFormSettings::default())?;
-    let stacked = StackedFilter::new(&ds, &value, star, GAINS)?;
+    let stacked = StackedFilter::new(&ds, &value, star, gains())?;
     Ok(vec![
         run_all(
             "modulation",
@@ -286,8 +275,8 @@ pub fn make(ctx: &mut super::Context<'_>) -> Result<Produced> {
             "obstacle": {"type": "flower star", "centre": [3.0, 0.0], "mean_radius": 1.0, "amplitude": 0.3, "lobes": 4, "orientation_rad": std::f64::consts::FRAC_PI_4},
             "far_starts": far.iter().map(|x| [x.x, x.y]).collect::<Vec<_>>(),
             "surface_starts": surface.iter().map(|x| [round9(x.x), round9(x.y)]).collect::<Vec<_>>(),
-            "value_gain_alpha_v": GAINS.value_gain,
-            "safety_gain_alpha_h": GAINS.safety_gain,
+            "value_gain_alpha_v": gains().value_gain,
+            "safety_gain_alpha_h": gains().safety_gain,
             "modulation": "reference point at the centre, tail-effect rule on",
             "run": run_json(&settings()),
         },

@@ -5,6 +5,7 @@ use super::scenario::{
     attractor_marker, ball_json, compare_rollouts, round9, run_json, run_settings, spiral,
     spiral_json, spiral_settings, value_raster,
 };
+use super::settings::gains;
 use super::spiral_landscape::{grid, obstacle};
 use super::Produced;
 use crate::plot::{circle, Arrangement, Figure, MapPanel, Panel, PALETTE};
@@ -12,14 +13,8 @@ use anyhow::Result;
 use ds_models::DynamicalSystem;
 use nalgebra::Vector2;
 use reach_value::{ClosedFormSettings, ClosedFormValue};
-use safety_qp::{InfeasiblePolicy, StackedFilter, StackedSettings};
+use safety_qp::StackedFilter;
 use serde_json::json;
-
-const GAINS: StackedSettings = StackedSettings {
-    value_gain: 1.0,
-    safety_gain: 1.0,
-    infeasible: InfeasiblePolicy::Priority,
-};
 
 /// Starts on the circle of radius 2.8: two whose nominal rollout hits the obstacle (V < 0) and
 /// one that is nominally safe.
@@ -35,7 +30,7 @@ pub fn make(ctx: &mut super::Context<'_>) -> Result<Produced> {
     let ds = spiral()?;
     let ball = obstacle()?;
     let value = ClosedFormValue::new(&ds, ball, ClosedFormSettings::default())?;
-    let filter = StackedFilter::new(&ds, &value, ball, GAINS)?;
+    let filter = StackedFilter::new(&ds, &value, ball, gains())?;
     let settings = run_settings(12.0);
     let g = grid(121);
     let (raster, zero) = value_raster(&value, &g)?;
@@ -81,8 +76,8 @@ pub fn make(ctx: &mut super::Context<'_>) -> Result<Produced> {
             "ds": spiral_json(&spiral_settings()),
             "obstacle": ball_json(&ball),
             "filter": "stacked CBF-on-V + CBF-on-h (the project's default; CBF-on-V alone can collide from V < 0)",
-            "value_gain_alpha_v": GAINS.value_gain,
-            "safety_gain_alpha_h": GAINS.safety_gain,
+            "value_gain_alpha_v": gains().value_gain,
+            "safety_gain_alpha_h": gains().safety_gain,
             "run": run_json(&settings),
         },
         "starts": per_start,

@@ -11,8 +11,9 @@
 use super::main_c::obstacle;
 use super::scenario::{
     attractor_marker, ball_json, compare_rollouts, demonstration_grid, demonstration_run,
-    demonstrations_or_skip, grid_json, raster, round9, run_json, METRICS,
+    demonstrations_or_skip, grid_json, metrics, raster, round9, run_json,
 };
+use super::settings::{gains, SLACK_WEIGHT};
 use super::Produced;
 use crate::plot::{circle, Arrangement, Figure, MapPanel, Panel, PALETTE};
 use anyhow::{Context as _, Result};
@@ -32,16 +33,10 @@ use reach_value::{
 };
 use safety_qp::{
     InfeasiblePolicy, LastLayerFilter, LastLayerSettings, LyapunovSlackFilter,
-    LyapunovSlackSettings, SafetyFilter, StackedFilter, StackedSettings,
+    LyapunovSlackSettings, SafetyFilter, StackedFilter,
 };
 use serde_json::{json, Value};
 use std::path::{Path, PathBuf};
-
-const GAINS: StackedSettings = StackedSettings {
-    value_gain: 1.0,
-    safety_gain: 1.0,
-    infeasible: InfeasiblePolicy::Priority,
-};
 
 /// The committed NODE weights.
 pub fn node_fixture() -> PathBuf {
@@ -56,16 +51,15 @@ pub fn value_fixture() -> PathBuf {
 /// The exact value through the NODE: rollout V, Lyapunov-level horizon (l = min V_L on the
 /// 1 mm sphere), h_eta cap, Dormand-Prince at rtol 1e-6 / atol 1e-9 m.
 pub fn exact_settings() -> RolloutSettings {
-    RolloutSettings {
-        horizon: Horizon {
-            rule: HorizonRule::LyapunovLevel,
-            eta: 1e-3,
-        },
-        relative_tolerance: 1e-6,
-        absolute_tolerance: 1e-9,
-        samples_per_step: 2,
-        ..RolloutSettings::default()
-    }
+    RolloutSettings::default()
+        .with_horizon(
+            Horizon::default()
+                .with_rule(HorizonRule::LyapunovLevel)
+                .with_eta(1e-3),
+        )
+        .with_relative_tolerance(1e-6)
+        .with_absolute_tolerance(1e-9)
+        .with_samples_per_step(2)
 }
 
 /// The training grid of V_theta: 40 x 40 nodes over the map, and the held-out grid: 41 x 41
@@ -242,7 +236,7 @@ pub fn make(ctx: &mut super::Context<'_>) -> Result<Produced> {
     starts.push(safe_start);
 
     let run = demonstration_run(dt, demos[0].positions.len());
-    let stacked = StackedFilter::new(&ds, &learned, ball, GAINS)?;
+    let stacked = StackedFilter::new(&ds, &learned, ball, gains())?;
     let mut lines = Vec::new();
     let mut markers = vec![attractor_marker(*ds.attractor())];
     let mut per_start = Vec::new();
@@ -290,21 +284,19 @@ pub fn make(ctx: &mut super::Context<'_>) -> Result<Produced> {
         &ds,
         &learned,
         ball,
-        LastLayerSettings {
-            value_gain: GAINS.value_gain,
-            infeasible: InfeasiblePolicy::Priority,
-        },
+        LastLayerSettings::default()
+            .with_value_gain(gains().value_gain)
+            .with_infeasible(InfeasiblePolicy::Priority),
     )?;
     let slack = LyapunovSlackFilter::new(
         &ds,
         &learned,
         ball,
-        LyapunovSlackSettings {
-            value_gain: GAINS.value_gain,
-            lyapunov_gain: ds.certificate().decay_rate(),
-            slack_weight: 10.0,
-            infeasible: InfeasiblePolicy::Priority,
-        },
+        LyapunovSlackSettings::default()
+            .with_value_gain(gains().value_gain)
+            .with_lyapunov_gain(ds.certificate().decay_rate())
+            .with_slack_weight(SLACK_WEIGHT)
+            .with_infeasible(InfeasiblePolicy::Priority),
     )?;
     let nominal_filter = safety_qp::Nominal::new(&ds, ball);
     let methods: [(&str, &dyn SafetyFilter<2>); 4] = [
@@ -340,7 +332,7 @@ pub fn make(ctx: &mut super::Context<'_>) -> Result<Produced> {
         let (mut clf, mut infeasible) = (f64::NEG_INFINITY, 0.0f64);
         for (&x0, nominal) in starts.iter().zip(&nominal_runs) {
             let trace = simulate(&ds, filter, x0, &run)?;
-            let m = Metrics::of(&trace, nominal, &METRICS);
+            let m = Metrics::of(&trace, nominal, &metrics());
             min_h = min_h.min(m.min_safety);
             reached += usize::from(m.goal_time.is_some());
             rate += m.intervention_rate / starts.len() as f64;
@@ -416,8 +408,8 @@ pub fn make(ctx: &mut super::Context<'_>) -> Result<Produced> {
             "terminal_level_l": round9(exact_horizon_level(&ds)?),
             "obstacle": ball_json(&ball),
             "filter": "stacked CBF-on-V + CBF-on-h with V = V_theta",
-            "value_gain_alpha_v": GAINS.value_gain,
-            "safety_gain_alpha_h": GAINS.safety_gain,
+            "value_gain_alpha_v": gains().value_gain,
+            "safety_gain_alpha_h": gains().safety_gain,
             "run": run_json(&run),
             "grid": grid_json(&grid),
         },

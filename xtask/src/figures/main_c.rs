@@ -7,6 +7,7 @@ use super::scenario::{
     attractor_marker, ball_json, compare_rollouts, demonstration_grid, demonstration_run,
     demonstrations_or_skip, grid_json, round9, run_json, value_raster,
 };
+use super::settings::gains;
 use super::Produced;
 use crate::plot::{circle, Arrangement, Figure, MapPanel, Panel, PALETTE};
 use anyhow::Result;
@@ -15,15 +16,9 @@ use ds_models::DynamicalSystem;
 use geometry::Ball;
 use nalgebra::Vector2;
 use reach_value::{Horizon, HorizonRule, RolloutSettings, RolloutValue};
-use safety_qp::{InfeasiblePolicy, StackedFilter, StackedSettings};
+use safety_qp::StackedFilter;
 use serde_json::json;
 use std::path::Path;
-
-const GAINS: StackedSettings = StackedSettings {
-    value_gain: 1.0,
-    safety_gain: 1.0,
-    infeasible: InfeasiblePolicy::Priority,
-};
 
 /// The obstacle on the bottom of the J (metres), where the demonstrated paths pass.
 pub fn obstacle() -> Result<Ball<2>> {
@@ -40,15 +35,13 @@ pub fn make(ctx: &mut super::Context<'_>) -> Result<Produced> {
     let fit = fit_lpvds(&demos, Vector2::zeros(), &settings, &mut |_| {})?;
     let ds = &fit.ds;
     let ball = obstacle()?;
-    let value_settings = RolloutSettings {
-        horizon: Horizon {
-            rule: HorizonRule::LyapunovLevel,
-            eta: 1e-3,
-        },
-        ..RolloutSettings::default()
-    };
+    let value_settings = RolloutSettings::default().with_horizon(
+        Horizon::default()
+            .with_rule(HorizonRule::LyapunovLevel)
+            .with_eta(1e-3),
+    );
     let value = RolloutValue::new(ds, ball, value_settings)?;
-    let filter = StackedFilter::new(ds, &value, ball, GAINS)?;
+    let filter = StackedFilter::new(ds, &value, ball, gains())?;
     let run = demonstration_run(dt, demos[0].positions.len());
     let grid = demonstration_grid(&demos);
     let (mut raster, zero) = value_raster(&value, &grid)?;
@@ -113,8 +106,8 @@ pub fn make(ctx: &mut super::Context<'_>) -> Result<Produced> {
             "obstacle": ball_json(&ball),
             "value_function": "rollout (DOPRI5, variational equation), Lyapunov-level horizon, eta = 1 mm, h_eta cap",
             "filter": "stacked CBF-on-V + CBF-on-h",
-            "value_gain_alpha_v": GAINS.value_gain,
-            "safety_gain_alpha_h": GAINS.safety_gain,
+            "value_gain_alpha_v": gains().value_gain,
+            "safety_gain_alpha_h": gains().safety_gain,
             "run": run_json(&run),
             "grid": grid_json(&grid),
         },

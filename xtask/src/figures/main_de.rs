@@ -10,8 +10,9 @@
 use super::main_c::obstacle;
 use super::scenario::{
     attractor_marker, ball_json, demonstration_grid, demonstration_run, demonstrations_or_skip,
-    grid_json, raster, round9, run_json, value_raster, METRICS,
+    grid_json, metrics, raster, round9, run_json, value_raster,
 };
+use super::settings::gains;
 use super::Produced;
 use crate::plot::{
     circle, Arrangement, Figure, Line, MapPanel, Marker, MarkerKind, Panel, PALETTE,
@@ -24,15 +25,9 @@ use geometry::SafetyFunction;
 use nalgebra::Vector2;
 use plotters::style::{RGBColor, BLACK};
 use reach_value::{landscape, Grid, LatentObstacleSettings, LatentValue, ValueFunction};
-use safety_qp::{InfeasiblePolicy, Nominal, StackedFilter, StackedSettings};
+use safety_qp::{Nominal, StackedFilter};
 use serde_json::json;
 use std::path::{Path, PathBuf};
-
-const GAINS: StackedSettings = StackedSettings {
-    value_gain: 1.0,
-    safety_gain: 1.0,
-    infeasible: InfeasiblePolicy::Priority,
-};
 
 /// The most points a drawn path keeps (the SVG stays small).
 const MAX_LINE_POINTS: usize = 200;
@@ -160,7 +155,7 @@ pub fn make(ctx: &mut super::Context<'_>) -> Result<Produced> {
     let settings = LatentObstacleSettings::default();
     let value = LatentValue::new(ds.clone(), ball, &settings)?;
     let disc = value.certificate().circle;
-    let filter = StackedFilter::new(&ds, &value, ball, GAINS)?;
+    let filter = StackedFilter::new(&ds, &value, ball, gains())?;
     let psi = ds.bijection();
     let run = demonstration_run(dt, demos[0].positions.len());
 
@@ -206,7 +201,7 @@ pub fn make(ctx: &mut super::Context<'_>) -> Result<Produced> {
         let x0 = d.positions[0];
         let nominal = simulate(&ds, &Nominal::new(&ds, ball), x0, &run)?;
         let filtered = simulate(&ds, &filter, x0, &run)?;
-        let m = Metrics::of(&filtered, &nominal, &METRICS);
+        let m = Metrics::of(&filtered, &nominal, &metrics());
         for (trace, dashed) in [(&nominal, true), (&filtered, false)] {
             task_lines.push(line(
                 states(trace).iter().map(|s| (s.x, s.y)).collect(),
@@ -317,8 +312,8 @@ pub fn make(ctx: &mut super::Context<'_>) -> Result<Produced> {
             },
             "value_function": "closed form in latent space, V(psi(x)) with J_psi^T grad in task space",
             "filter": "stacked CBF-on-V + CBF-on-h, in task space on V(psi(x))",
-            "value_gain_alpha_v": GAINS.value_gain,
-            "safety_gain_alpha_h": GAINS.safety_gain,
+            "value_gain_alpha_v": gains().value_gain,
+            "safety_gain_alpha_h": gains().safety_gain,
             "run": run_json(&run),
             "grid": grid_json(&grid),
             "latent_grid": grid_json(&latent_grid),

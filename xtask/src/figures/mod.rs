@@ -6,6 +6,7 @@ pub mod main_b;
 mod main_c;
 mod main_de;
 mod scenario;
+mod settings;
 mod spiral_landscape;
 mod table1;
 mod table1_search;
@@ -174,11 +175,12 @@ mod tests {
         // As in the repository: an output skipped for want of a dataset keeps its recorded entry.
         std::fs::copy(committed.join("results.json"), dir.join("results.json")).unwrap();
         // No network in tests: the dataset comes from DSREACH_DATA_DIR or the cache, or the
-        // LASA panel is skipped.
-        let source = datasets::Source {
-            allow_download: false,
-            ..datasets::Source::from_env()
-        };
+        // LASA panels are skipped, except under DSREACH_REQUIRE_DATA=1, where a missing dataset
+        // fails here (`datasets::test_data`).
+        let source = datasets::test_data::source();
+        if datasets::test_data::required() {
+            datasets::load_lasa("JShape", &source).unwrap();
+        }
         crate::reproduce_into(&dir, &super::all(), None, false, false, &source).unwrap();
         for entry in std::fs::read_dir(&dir).unwrap() {
             let file = entry.unwrap().path();

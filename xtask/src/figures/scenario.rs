@@ -1,9 +1,9 @@
-//! The settings the figures share, and small helpers to turn runs and landscapes into plot data.
+//! Small helpers the figures share (their settings are in `settings.rs`) to turn runs and landscapes into plot data.
 
 use crate::contour::level_set;
 use crate::plot::{Line, Marker, MarkerKind, Raster};
 use anyhow::{anyhow, Result};
-use closed_loop::{Comparison, MetricSettings, Metrics, RunSettings, Trace};
+use closed_loop::{Comparison, Metrics, RunSettings, Trace};
 use ds_models::{DynamicalSystem, SpiralDs, SpiralSettings};
 use geometry::Ball;
 use nalgebra::Vector2;
@@ -12,38 +12,13 @@ use reach_value::{landscape, Grid, ValueFunction};
 use safety_qp::SafetyFilter;
 use serde_json::{json, Map, Value};
 
+pub use super::settings::{demonstration_run, metrics, run_settings, spiral_settings};
 use super::Produced;
-
-/// The spiral of the analytical figures: sigma = 0.5 1/s, omega = 2 rad/s, x* = 0.
-pub fn spiral_settings() -> SpiralSettings {
-    SpiralSettings {
-        decay_rate: 0.5,
-        angular_rate: 2.0,
-        attractor: Vector2::zeros(),
-    }
-}
 
 /// The spiral DS.
 pub fn spiral() -> Result<SpiralDs> {
     Ok(SpiralDs::new(spiral_settings())?)
 }
-
-/// Step, duration and goal tolerance of the analytical closed-loop runs.
-pub fn run_settings(duration: f64) -> RunSettings {
-    RunSettings {
-        step: 0.01,
-        duration,
-        goal_tolerance: 0.05,
-        stop_at_goal: false,
-        stall_speed: 1e-2,
-    }
-}
-
-/// eps of the intervention rate (m/s) and the boundary band (m) of the metrics.
-pub const METRICS: MetricSettings = MetricSettings {
-    intervention_threshold: 1e-6,
-    boundary_band: 0.1,
-};
 
 /// Rounds to 1e-9 so JSON files stay small and identical across runs.
 pub fn round9(v: f64) -> f64 {
@@ -155,7 +130,7 @@ pub fn compare_rollouts(
         nominal,
         filtered,
         metrics: m,
-    } = Comparison::run(ds, filter, ball, x0, run, &METRICS)?;
+    } = Comparison::run(ds, filter, ball, x0, run, &metrics())?;
     lines.push(path(&nominal, colour, true, None));
     lines.push(path(&filtered, colour, false, None));
     markers.push(Marker {
@@ -219,18 +194,6 @@ pub fn demonstration_grid(demos: &[ds_learn::Trajectory]) -> Grid {
         y_max: hi.y + pad,
         nx: 61,
         ny: 61,
-    }
-}
-
-/// The closed-loop runs of a LASA panel: RK4 at 0.02 s for twice the demonstration's duration,
-/// goal 1 mm, stall below 0.1 mm/s.
-pub fn demonstration_run(dt: f64, samples: usize) -> RunSettings {
-    RunSettings {
-        step: 0.02,
-        duration: 2.0 * dt * samples as f64,
-        goal_tolerance: 1e-3,
-        stop_at_goal: false,
-        stall_speed: 1e-4,
     }
 }
 

@@ -98,7 +98,11 @@ pub fn runs(scenario: &Scenario, tail_effect: TailEffect) -> Result<Runs> {
     let value = scenario.value(&ds, ball)?;
     let on_v = scenario.cbf_on_v(&ds, &value, ball)?;
     let on_h = scenario.cbf_on_h(&ds, ball)?;
-    let modulation = ModulationFilter::new(&ds, vec![ball], ModulationSettings { tail_effect })?;
+    let modulation = ModulationFilter::new(
+        &ds,
+        vec![ball],
+        ModulationSettings::default().with_tail_effect(tail_effect),
+    )?;
     let mut runs = Vec::new();
     for (key, name, trace) in [
         (
@@ -393,7 +397,7 @@ pub fn make(ctx: &mut super::Context<'_>) -> Result<Produced> {
         let f = ModulationFilter::new(
             &fast_ds,
             vec![fast_ball],
-            ModulationSettings { tail_effect: tail },
+            ModulationSettings::default().with_tail_effect(tail),
         )?;
         let t = simulate(&fast_ds, &f, fast.start(), &fast_settings)?;
         sweep_runs.push((

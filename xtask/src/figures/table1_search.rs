@@ -42,8 +42,8 @@ pub const NUMBER_NAMES: [&str; 4] = [
     "path_deviation",
 ];
 
-/// alpha_V of CBF-on-V (1/s).
-pub const VALUE_GAIN: f64 = 1.0;
+/// alpha_V of CBF-on-V (1/s): the figures' ([`super::settings::VALUE_GAIN`]).
+pub use super::settings::VALUE_GAIN;
 
 /// The modulation of Table I: no modulation while the flow points away from the obstacle.
 pub const TABLE_TAIL_EFFECT: TailEffect = TailEffect::Unmodulated;
@@ -94,11 +94,10 @@ impl Scenario {
 
     /// The spiral's settings.
     pub fn spiral_settings(&self) -> SpiralSettings {
-        SpiralSettings {
-            decay_rate: self.decay_rate,
-            angular_rate: self.angular_rate,
-            attractor: Vector2::zeros(),
-        }
+        SpiralSettings::default()
+            .with_decay_rate(self.decay_rate)
+            .with_angular_rate(self.angular_rate)
+            .with_attractor(Vector2::zeros())
     }
 
     /// The spiral DS.
@@ -130,10 +129,9 @@ impl Scenario {
 
     /// The metrics' settings.
     pub fn metric_settings(&self) -> MetricSettings {
-        MetricSettings {
-            intervention_threshold: self.intervention_threshold,
-            boundary_band: 0.1,
-        }
+        MetricSettings::default()
+            .with_intervention_threshold(self.intervention_threshold)
+            .with_boundary_band(0.1)
     }
 
     /// The value function of CBF-on-V.
@@ -142,13 +140,8 @@ impl Scenario {
         ds: &SpiralDs,
         ball: Ball<2>,
     ) -> Result<ClosedFormValue<SpiralDs, Ball<2>>> {
-        let settings = ClosedFormSettings {
-            horizon: Horizon {
-                eta: self.eta,
-                ..Horizon::default()
-            },
-            ..ClosedFormSettings::default()
-        };
+        let settings =
+            ClosedFormSettings::default().with_horizon(Horizon::default().with_eta(self.eta));
         Ok(ClosedFormValue::new(ds.clone(), ball, settings)?)
     }
 
@@ -161,9 +154,7 @@ impl Scenario {
         Ok(CbfOnH::new(
             ds,
             ball,
-            CbfOnHSettings {
-                safety_gain: self.safety_gain,
-            },
+            CbfOnHSettings::default().with_safety_gain(self.safety_gain),
         )?)
     }
 
@@ -178,10 +169,9 @@ impl Scenario {
             ds,
             value,
             ball,
-            CbfOnVSettings {
-                value_gain: VALUE_GAIN,
-                infeasible: InfeasiblePolicy::Priority,
-            },
+            CbfOnVSettings::default()
+                .with_value_gain(VALUE_GAIN)
+                .with_infeasible(InfeasiblePolicy::Priority),
         )?)
     }
 
@@ -498,9 +488,7 @@ fn evaluate_geometry(
     let modulation = ModulationFilter::new(
         &ds,
         vec![ball],
-        ModulationSettings {
-            tail_effect: TABLE_TAIL_EFFECT,
-        },
+        ModulationSettings::default().with_tail_effect(TABLE_TAIL_EFFECT),
     )?;
     let modulated = simulate(&ds, &modulation, x0, &settings)?;
     let mut on_h = Vec::new();

@@ -38,34 +38,16 @@ fn settings_out_of_range() {
     let limits = JointLimits::fr3();
     let home = JointVector::from(fr3::HOME);
     for settings in [
-        ResolutionSettings {
-            singular_threshold: 0.0,
-            ..Default::default()
-        },
-        ResolutionSettings {
-            max_damping: f64::NAN,
-            ..Default::default()
-        },
-        ResolutionSettings {
-            posture_gain: -1.0,
-            ..Default::default()
-        },
+        ResolutionSettings::default().with_singular_threshold(0.0),
+        ResolutionSettings::default().with_max_damping(f64::NAN),
+        ResolutionSettings::default().with_posture_gain(-1.0),
     ] {
         assert!(Resolver::new(settings, &limits).is_err());
     }
     for settings in [
-        TwistShaperSettings {
-            period: 0.0,
-            ..Default::default()
-        },
-        TwistShaperSettings {
-            linear_jerk: -1.0,
-            ..Default::default()
-        },
-        TwistShaperSettings {
-            tracking_gain: 2000.0,
-            ..Default::default()
-        },
+        TwistShaperSettings::default().with_period(0.0),
+        TwistShaperSettings::default().with_linear_jerk(-1.0),
+        TwistShaperSettings::default().with_tracking_gain(2000.0),
     ] {
         assert!(TwistShaper::new(settings).is_err());
     }

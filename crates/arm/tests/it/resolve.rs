@@ -47,10 +47,7 @@ fn tracks_the_twist_exactly_away_from_singularities_and_matches_svd() {
     let limits = JointLimits::fr3();
     let resolver = Resolver::new(ResolutionSettings::default(), &limits).unwrap();
     let no_posture = Resolver::new(
-        ResolutionSettings {
-            posture_gain: 0.0,
-            ..Default::default()
-        },
+        ResolutionSettings::default().with_posture_gain(0.0),
         &limits,
     )
     .unwrap();
@@ -105,10 +102,7 @@ fn a_posture_weight_scales_the_posture_term_and_zero_leaves_the_twist_alone() {
     let limits = JointLimits::fr3();
     let resolver = Resolver::new(ResolutionSettings::default(), &limits).unwrap();
     let without = Resolver::new(
-        ResolutionSettings {
-            posture_gain: 0.0,
-            ..ResolutionSettings::default()
-        },
+        ResolutionSettings::default().with_posture_gain(0.0),
         &limits,
     )
     .unwrap();
@@ -150,10 +144,7 @@ fn a_posture_weight_scales_the_posture_term_and_zero_leaves_the_twist_alone() {
 #[test]
 fn damped_and_bounded_at_a_singularity() {
     let limits = JointLimits::fr3();
-    let settings = ResolutionSettings {
-        posture_gain: 0.0,
-        ..Default::default()
-    };
+    let settings = ResolutionSettings::default().with_posture_gain(0.0);
     let resolver = Resolver::new(settings, &limits).unwrap();
     let chain = SerialChain::fr3();
     let q = JointVector::from(fr3::HOME);
@@ -190,10 +181,7 @@ fn scaling_meets_the_velocity_limits_and_keeps_the_direction() {
     let limits = JointLimits::fr3();
     let mut wide = limits;
     wide.velocity = JointVector::repeat(1e9);
-    let settings = ResolutionSettings {
-        posture_gain: 0.5,
-        ..Default::default()
-    };
+    let settings = ResolutionSettings::default().with_posture_gain(0.5);
     let (resolver, unlimited) = (
         Resolver::new(settings, &limits).unwrap(),
         Resolver::new(settings, &wide).unwrap(),

@@ -5,31 +5,14 @@ use arm::{fr3, JointVector, JOINTS};
 use nalgebra::{Matrix3, Matrix4, Vector3};
 use rand::rngs::SmallRng;
 use rand::{Rng, SeedableRng};
-use std::path::PathBuf;
 
-/// The FR3 URDF's text from `$DSREACH_DATA_DIR/robots/fr3.urdf` (default
-/// `<workspace>/../shared/data`), or `None` with a one-line message when it is missing, unless
-/// `DSREACH_REQUIRE_DATA=1`, where a missing file fails the test.
+/// The FR3 URDF's text from `$DSREACH_DATA_DIR/robots/fr3.urdf`,
+/// or `None` with a one-line message when it is missing, unless
+/// `DSREACH_REQUIRE_DATA=1`, where a missing file fails the test (`datasets::test_data`).
 pub fn fr3_urdf() -> Option<String> {
-    let dir = std::env::var_os("DSREACH_DATA_DIR")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data"));
-    let path = dir.join("robots/fr3.urdf");
-    match std::fs::read_to_string(&path) {
-        Ok(text) => Some(text),
-        Err(e) => {
-            assert!(
-                std::env::var("DSREACH_REQUIRE_DATA").as_deref() != Ok("1"),
-                "DSREACH_REQUIRE_DATA=1 but {} cannot be read: {e}",
-                path.display()
-            );
-            eprintln!(
-                "skipped: {} not found (set DSREACH_DATA_DIR)",
-                path.display()
-            );
-            None
-        }
-    }
+    let path =
+        datasets::test_data::or_skip(datasets::test_data::file("robots/fr3.urdf")).unwrap()?;
+    Some(std::fs::read_to_string(&path).unwrap())
 }
 
 pub fn rng(seed: u64) -> SmallRng {

@@ -26,23 +26,25 @@ fn far_ball() -> Ball<2> {
 
 const X0: Vector2<f64> = Vector2::new(2.0, 0.0);
 
-const RUN: RunSettings = RunSettings {
-    step: 0.01,
-    duration: 10.0,
-    goal_tolerance: 0.05,
-    stop_at_goal: true,
-    stall_speed: 1e-3,
-};
+fn run_base() -> RunSettings {
+    RunSettings::default()
+        .with_step(0.01)
+        .with_duration(10.0)
+        .with_goal_tolerance(0.05)
+        .with_stop_at_goal(true)
+        .with_stall_speed(1e-3)
+}
 
-const SAMPLED: SampledSettings = SampledSettings {
-    plant_step: 1e-3,
-    control_period: 1e-2,
-    hold: Hold::Correction,
-    duration: 2.0,
-    goal_tolerance: 0.05,
-    stop_at_goal: true,
-    stall_speed: 1e-3,
-};
+fn sampled_base() -> SampledSettings {
+    SampledSettings::default()
+        .with_plant_step(1e-3)
+        .with_control_period(1e-2)
+        .with_hold(Hold::Correction)
+        .with_duration(2.0)
+        .with_goal_tolerance(0.05)
+        .with_stop_at_goal(true)
+        .with_stall_speed(1e-3)
+}
 
 /// The error a run spanning `span / step` steps gets.
 fn too_many(what: &'static str, span: f64, step: f64) -> Error {
@@ -210,69 +212,69 @@ fn run_cases() -> Vec<Case<RunSettings>> {
     let nominal = nominal();
     let half = 0.5;
     vec![
-        ("NaN step", nominal, RunSettings { step: NAN, ..RUN }, X0, Expect::Refused(not_finite("step"))),
-        ("infinite step", nominal, RunSettings { step: INF, ..RUN }, X0, Expect::Refused(not_finite("step"))),
-        ("-inf step", nominal, RunSettings { step: -INF, ..RUN }, X0, Expect::Refused(not_finite("step"))),
-        ("zero step", nominal, RunSettings { step: 0.0, ..RUN }, X0, Expect::Refused(not_positive("step", 0.0))),
-        ("negative step", nominal, RunSettings { step: -0.01, ..RUN }, X0, Expect::Refused(not_positive("step", -0.01))),
+        ("NaN step", nominal, run_base().with_step(NAN), X0, Expect::Refused(not_finite("step"))),
+        ("infinite step", nominal, run_base().with_step(INF), X0, Expect::Refused(not_finite("step"))),
+        ("-inf step", nominal, run_base().with_step(-INF), X0, Expect::Refused(not_finite("step"))),
+        ("zero step", nominal, run_base().with_step(0.0), X0, Expect::Refused(not_positive("step", 0.0))),
+        ("negative step", nominal, run_base().with_step(-0.01), X0, Expect::Refused(not_positive("step", -0.01))),
         // Used to ask for 1e301 samples (a panic on the capacity, or a hang).
-        ("step 1e-300", nominal, RunSettings { step: 1e-300, ..RUN }, X0, Expect::Refused(too_many("duration", 10.0, 1e-300))),
-        ("subnormal step: infinitely many steps", nominal, RunSettings { step: 5e-324, ..RUN }, X0,
+        ("step 1e-300", nominal, run_base().with_step(1e-300), X0, Expect::Refused(too_many("duration", 10.0, 1e-300))),
+        ("subnormal step: infinitely many steps", nominal, run_base().with_step(5e-324), X0,
             Expect::Refused(Error::TooManySteps { what: "duration", span: 10.0, step: 5e-324, steps: INF, limit: MAX_STEPS })),
-        ("NaN duration", nominal, RunSettings { duration: NAN, ..RUN }, X0, Expect::Refused(not_finite("duration"))),
-        ("infinite duration", nominal, RunSettings { duration: INF, ..RUN }, X0, Expect::Refused(not_finite("duration"))),
-        ("zero duration", nominal, RunSettings { duration: 0.0, ..RUN }, X0, Expect::Refused(not_positive("duration", 0.0))),
-        ("negative duration", nominal, RunSettings { duration: -1.0, ..RUN }, X0, Expect::Refused(not_positive("duration", -1.0))),
+        ("NaN duration", nominal, run_base().with_duration(NAN), X0, Expect::Refused(not_finite("duration"))),
+        ("infinite duration", nominal, run_base().with_duration(INF), X0, Expect::Refused(not_finite("duration"))),
+        ("zero duration", nominal, run_base().with_duration(0.0), X0, Expect::Refused(not_positive("duration", 0.0))),
+        ("negative duration", nominal, run_base().with_duration(-1.0), X0, Expect::Refused(not_positive("duration", -1.0))),
         // Used to run (almost) forever.
-        ("duration 1e300 without stop_at_goal", nominal, RunSettings { duration: 1e300, stop_at_goal: false, ..RUN }, X0,
+        ("duration 1e300 without stop_at_goal", nominal, run_base().with_duration(1e300).with_stop_at_goal(false), X0,
             Expect::Refused(too_many("duration", 1e300, 0.01))),
         // Used to reserve 11.2 GB although the goal is reached at 3.7 s.
-        ("1e5 s at 1 ms", nominal, RunSettings { duration: 1e5, step: 1e-3, ..RUN }, X0, Expect::Refused(too_many("duration", 1e5, 1e-3))),
+        ("1e5 s at 1 ms", nominal, run_base().with_duration(1e5).with_step(1e-3), X0, Expect::Refused(too_many("duration", 1e5, 1e-3))),
         // Used to panic on the capacity of the trace.
-        ("1e19 steps", nominal, RunSettings { duration: 1e16, step: 1e-3, ..RUN }, X0, Expect::Refused(too_many("duration", 1e16, 1e-3))),
-        ("MAX_STEPS + 1 steps", nominal, RunSettings { duration: (MAX_STEPS + 1) as f64 * half, step: half, ..RUN }, X0,
+        ("1e19 steps", nominal, run_base().with_duration(1e16).with_step(1e-3), X0, Expect::Refused(too_many("duration", 1e16, 1e-3))),
+        ("MAX_STEPS + 1 steps", nominal, run_base().with_duration((MAX_STEPS + 1) as f64 * half).with_step(half), X0,
             Expect::Refused(too_many("duration", (MAX_STEPS + 1) as f64 * half, half))),
-        ("NaN goal tolerance", nominal, RunSettings { goal_tolerance: NAN, ..RUN }, X0, Expect::Refused(not_finite("goal tolerance"))),
-        ("infinite goal tolerance", nominal, RunSettings { goal_tolerance: INF, ..RUN }, X0, Expect::Refused(not_finite("goal tolerance"))),
-        ("zero goal tolerance", nominal, RunSettings { goal_tolerance: 0.0, ..RUN }, X0, Expect::Refused(not_positive("goal tolerance", 0.0))),
-        ("negative goal tolerance", nominal, RunSettings { goal_tolerance: -1.0, ..RUN }, X0, Expect::Refused(not_positive("goal tolerance", -1.0))),
+        ("NaN goal tolerance", nominal, run_base().with_goal_tolerance(NAN), X0, Expect::Refused(not_finite("goal tolerance"))),
+        ("infinite goal tolerance", nominal, run_base().with_goal_tolerance(INF), X0, Expect::Refused(not_finite("goal tolerance"))),
+        ("zero goal tolerance", nominal, run_base().with_goal_tolerance(0.0), X0, Expect::Refused(not_positive("goal tolerance", 0.0))),
+        ("negative goal tolerance", nominal, run_base().with_goal_tolerance(-1.0), X0, Expect::Refused(not_positive("goal tolerance", -1.0))),
         // Used to be accepted (and then never report a stall).
-        ("NaN stall speed", nominal, RunSettings { stall_speed: NAN, ..RUN }, X0, Expect::Refused(not_finite("stall speed"))),
-        ("infinite stall speed", nominal, RunSettings { stall_speed: INF, ..RUN }, X0, Expect::Refused(not_finite("stall speed"))),
-        ("-inf stall speed", nominal, RunSettings { stall_speed: -INF, ..RUN }, X0, Expect::Refused(not_finite("stall speed"))),
-        ("negative stall speed", nominal, RunSettings { stall_speed: -1e-3, ..RUN }, X0,
+        ("NaN stall speed", nominal, run_base().with_stall_speed(NAN), X0, Expect::Refused(not_finite("stall speed"))),
+        ("infinite stall speed", nominal, run_base().with_stall_speed(INF), X0, Expect::Refused(not_finite("stall speed"))),
+        ("-inf stall speed", nominal, run_base().with_stall_speed(-INF), X0, Expect::Refused(not_finite("stall speed"))),
+        ("negative stall speed", nominal, run_base().with_stall_speed(-1e-3), X0,
             Expect::Refused(Error::Negative { what: "stall speed", value: -1e-3 })),
-        ("NaN initial state", nominal, RUN, Vector2::new(NAN, 0.0), Expect::Refused(not_finite("initial state"))),
-        ("infinite initial state", nominal, RUN, Vector2::new(0.0, -INF), Expect::Refused(not_finite("initial state"))),
+        ("NaN initial state", nominal, run_base(), Vector2::new(NAN, 0.0), Expect::Refused(not_finite("initial state"))),
+        ("infinite initial state", nominal, run_base(), Vector2::new(0.0, -INF), Expect::Refused(not_finite("initial state"))),
         // Accepted, with a documented end.
-        ("exactly MAX_STEPS steps", &Failing, RunSettings { duration: MAX_STEPS as f64 * half, step: half, ..RUN }, X0,
+        ("exactly MAX_STEPS steps", &Failing, run_base().with_duration(MAX_STEPS as f64 * half).with_step(half), X0,
             Expect::Ends(|t| matches!(t.outcome, RunOutcome::Failed { time: 0.0, .. }) && t.samples.is_empty() && t.lowest_safety.is_none())),
         // 10^6 steps allowed, 3,690 taken: the trace holds what was recorded, nothing reserved.
-        ("1000 s at 1 ms stopping at the goal", nominal, RunSettings { duration: 1000.0, step: 1e-3, ..RUN }, X0,
+        ("1000 s at 1 ms stopping at the goal", nominal, run_base().with_duration(1000.0).with_step(1e-3), X0,
             Expect::Ends(|t| matches!(t.outcome, RunOutcome::Reached { time } if (time - 40f64.ln()).abs() < 1e-3)
                 && t.samples.len() == 3690 && t.samples.capacity() < 10 * t.samples.len())),
-        ("zero stall speed", nominal, RunSettings { stall_speed: 0.0, stop_at_goal: false, duration: 1.0, ..RUN }, X0,
+        ("zero stall speed", nominal, run_base().with_stall_speed(0.0).with_stop_at_goal(false).with_duration(1.0), X0,
             Expect::Ends(|t| matches!(t.outcome, RunOutcome::TimedOut { distance } if (distance - 2.0 * (-1f64).exp()).abs() < 1e-9))),
-        ("huge initial state 1e150", nominal, RUN, Vector2::new(1e150, 0.0),
+        ("huge initial state 1e150", nominal, run_base(), Vector2::new(1e150, 0.0),
             Expect::Ends(|t| matches!(t.outcome, RunOutcome::TimedOut { distance } if (distance / (1e150 * (-10f64).exp()) - 1.0).abs() < 1e-8)
                 && all_finite(t))),
-        ("NaN command inside a step", &Poisoned { field: Field::Command, radius: 1.0 }, RUN, X0,
+        ("NaN command inside a step", &Poisoned { field: Field::Command, radius: 1.0 }, run_base(), X0,
             Expect::Ends(|t| ended_not_finite(t, "command") && t.samples.iter().all(|s| s.state.norm() >= 1.0))),
-        ("NaN nominal velocity at a step start", &Poisoned { field: Field::Nominal, radius: 1.0 }, RUN, X0,
+        ("NaN nominal velocity at a step start", &Poisoned { field: Field::Nominal, radius: 1.0 }, run_base(), X0,
             Expect::Ends(|t| ended_not_finite(t, "nominal velocity") && t.samples.iter().all(|s| s.state.norm() >= 1.0))),
-        ("NaN correction at a step start", &Poisoned { field: Field::Correction, radius: 1.0 }, RUN, X0,
+        ("NaN correction at a step start", &Poisoned { field: Field::Correction, radius: 1.0 }, run_base(), X0,
             Expect::Ends(|t| ended_not_finite(t, "correction"))),
         // A NaN h is never read as safe, nor skipped by the lowest h.
-        ("NaN h inside a step", &Poisoned { field: Field::Safety, radius: 1.0 }, RUN, X0,
+        ("NaN h inside a step", &Poisoned { field: Field::Safety, radius: 1.0 }, run_base(), X0,
             Expect::Ends(|t| ended_not_finite(t, "safety value h") && t.lowest_safety.is_some_and(|l| l.value.is_finite()))),
-        ("an RK4 stage state overflows", &FLOORING, RunSettings { step: 1.0, ..RUN }, Vector2::new(1e308, 0.0),
+        ("an RK4 stage state overflows", &FLOORING, run_base().with_step(1.0), Vector2::new(1e308, 0.0),
             Expect::Ends(|t| ended_not_finite(t, "RK4 stage state") && t.samples.len() == 1)),
-        ("the state overflows", &FLOORING, RunSettings { step: 1.0, ..RUN }, Vector2::new(-1.0, 0.0),
+        ("the state overflows", &FLOORING, run_base().with_step(1.0), Vector2::new(-1.0, 0.0),
             Expect::Ends(|t| matches!(t.outcome, RunOutcome::NotFinite { time: 0.0, what: "state" }) && t.samples.len() == 1)),
         // Finite states and commands whose norms overflow: no infinite distance or speed is reported.
-        ("parked at 1e200", &PARKED, RunSettings { stop_at_goal: false, ..RUN }, Vector2::new(1e200, 0.0),
+        ("parked at 1e200", &PARKED, run_base().with_stop_at_goal(false), Vector2::new(1e200, 0.0),
             Expect::Ends(|t| matches!(t.outcome, RunOutcome::NotFinite { time: 10.0, what: "distance to the attractor" }) && t.samples.len() == 1001)),
-        ("commanded at 1e200 m/s", &RUSHING, RunSettings { step: 1e-300, duration: 1e-297, ..RUN }, Vector2::new(0.5, 0.0),
+        ("commanded at 1e200 m/s", &RUSHING, run_base().with_step(1e-300).with_duration(1e-297), Vector2::new(0.5, 0.0),
             Expect::Ends(|t| ended_not_finite(t, "commanded speed") && t.samples.len() == 1001)),
     ]
 }
@@ -291,48 +293,48 @@ fn simulate_refuses_bad_settings_and_ends_documented() {
 fn sampled_cases() -> Vec<Case<SampledSettings>> {
     let nominal = nominal();
     vec![
-        ("NaN plant step", nominal, SampledSettings { plant_step: NAN, ..SAMPLED }, X0, Expect::Refused(not_finite("plant step"))),
-        ("infinite plant step", nominal, SampledSettings { plant_step: INF, ..SAMPLED }, X0, Expect::Refused(not_finite("plant step"))),
-        ("zero plant step", nominal, SampledSettings { plant_step: 0.0, ..SAMPLED }, X0, Expect::Refused(not_positive("plant step", 0.0))),
-        ("negative plant step", nominal, SampledSettings { plant_step: -1e-3, ..SAMPLED }, X0, Expect::Refused(not_positive("plant step", -1e-3))),
-        ("NaN control period", nominal, SampledSettings { control_period: NAN, ..SAMPLED }, X0, Expect::Refused(not_finite("control period"))),
-        ("infinite control period", nominal, SampledSettings { control_period: INF, ..SAMPLED }, X0, Expect::Refused(not_finite("control period"))),
-        ("zero control period", nominal, SampledSettings { control_period: 0.0, ..SAMPLED }, X0, Expect::Refused(not_positive("control period", 0.0))),
-        ("negative control period", nominal, SampledSettings { control_period: -0.01, ..SAMPLED }, X0,
+        ("NaN plant step", nominal, sampled_base().with_plant_step(NAN), X0, Expect::Refused(not_finite("plant step"))),
+        ("infinite plant step", nominal, sampled_base().with_plant_step(INF), X0, Expect::Refused(not_finite("plant step"))),
+        ("zero plant step", nominal, sampled_base().with_plant_step(0.0), X0, Expect::Refused(not_positive("plant step", 0.0))),
+        ("negative plant step", nominal, sampled_base().with_plant_step(-1e-3), X0, Expect::Refused(not_positive("plant step", -1e-3))),
+        ("NaN control period", nominal, sampled_base().with_control_period(NAN), X0, Expect::Refused(not_finite("control period"))),
+        ("infinite control period", nominal, sampled_base().with_control_period(INF), X0, Expect::Refused(not_finite("control period"))),
+        ("zero control period", nominal, sampled_base().with_control_period(0.0), X0, Expect::Refused(not_positive("control period", 0.0))),
+        ("negative control period", nominal, sampled_base().with_control_period(-0.01), X0,
             Expect::Refused(not_positive("control period", -0.01))),
-        ("NaN duration", nominal, SampledSettings { duration: NAN, ..SAMPLED }, X0, Expect::Refused(not_finite("duration"))),
-        ("negative duration", nominal, SampledSettings { duration: -2.0, ..SAMPLED }, X0, Expect::Refused(not_positive("duration", -2.0))),
-        ("NaN goal tolerance", nominal, SampledSettings { goal_tolerance: NAN, ..SAMPLED }, X0, Expect::Refused(not_finite("goal tolerance"))),
-        ("zero goal tolerance", nominal, SampledSettings { goal_tolerance: 0.0, ..SAMPLED }, X0, Expect::Refused(not_positive("goal tolerance", 0.0))),
-        ("NaN stall speed", nominal, SampledSettings { stall_speed: NAN, ..SAMPLED }, X0, Expect::Refused(not_finite("stall speed"))),
-        ("negative stall speed", nominal, SampledSettings { stall_speed: -1.0, ..SAMPLED }, X0,
+        ("NaN duration", nominal, sampled_base().with_duration(NAN), X0, Expect::Refused(not_finite("duration"))),
+        ("negative duration", nominal, sampled_base().with_duration(-2.0), X0, Expect::Refused(not_positive("duration", -2.0))),
+        ("NaN goal tolerance", nominal, sampled_base().with_goal_tolerance(NAN), X0, Expect::Refused(not_finite("goal tolerance"))),
+        ("zero goal tolerance", nominal, sampled_base().with_goal_tolerance(0.0), X0, Expect::Refused(not_positive("goal tolerance", 0.0))),
+        ("NaN stall speed", nominal, sampled_base().with_stall_speed(NAN), X0, Expect::Refused(not_finite("stall speed"))),
+        ("negative stall speed", nominal, sampled_base().with_stall_speed(-1.0), X0,
             Expect::Refused(Error::Negative { what: "stall speed", value: -1.0 })),
         // Used to grow without bound.
-        ("plant step 1e-300", nominal, SampledSettings { plant_step: 1e-300, control_period: 1e-299, ..SAMPLED }, X0,
+        ("plant step 1e-300", nominal, sampled_base().with_plant_step(1e-300).with_control_period(1e-299), X0,
             Expect::Refused(too_many("duration", 2.0, 1e-300))),
-        ("duration 1e300 without stop_at_goal", nominal, SampledSettings { duration: 1e300, stop_at_goal: false, ..SAMPLED }, X0,
+        ("duration 1e300 without stop_at_goal", nominal, sampled_base().with_duration(1e300).with_stop_at_goal(false), X0,
             Expect::Refused(too_many("duration", 1e300, 1e-3))),
         // Used to be accepted: the comparisons of the multiple check were all false on NaN.
-        ("infinite period / step ratio", nominal, SampledSettings { plant_step: 1e-300, control_period: 1e10, duration: 1e-297, ..SAMPLED }, X0,
+        ("infinite period / step ratio", nominal, sampled_base().with_plant_step(1e-300).with_control_period(1e10).with_duration(1e-297), X0,
             Expect::Refused(Error::TooManySteps { what: "control period", span: 1e10, step: 1e-300, steps: INF, limit: MAX_STEPS })),
-        ("a period of 2e6 plant steps", nominal, SampledSettings { control_period: 2e3, ..SAMPLED }, X0,
+        ("a period of 2e6 plant steps", nominal, sampled_base().with_control_period(2e3), X0,
             Expect::Refused(too_many("control period", 2e3, 1e-3))),
-        ("period shorter than the step", nominal, SampledSettings { control_period: 4e-4, ..SAMPLED }, X0,
+        ("period shorter than the step", nominal, sampled_base().with_control_period(4e-4), X0,
             Expect::Refused(Error::PeriodNotMultiple { period: 4e-4, step: 1e-3 })),
-        ("half a step", nominal, SampledSettings { control_period: 5e-4, ..SAMPLED }, X0,
+        ("half a step", nominal, sampled_base().with_control_period(5e-4), X0,
             Expect::Refused(Error::PeriodNotMultiple { period: 5e-4, step: 1e-3 })),
-        ("NaN initial state", nominal, SAMPLED, Vector2::new(0.0, NAN), Expect::Refused(not_finite("initial state"))),
+        ("NaN initial state", nominal, sampled_base(), Vector2::new(0.0, NAN), Expect::Refused(not_finite("initial state"))),
         // Accepted, with a documented end.
-        ("exactly MAX_STEPS plant steps", &Failing, SampledSettings { plant_step: 0.5, control_period: 0.5, duration: MAX_STEPS as f64 * 0.5, ..SAMPLED }, X0,
+        ("exactly MAX_STEPS plant steps", &Failing, sampled_base().with_plant_step(0.5).with_control_period(0.5).with_duration(MAX_STEPS as f64 * 0.5), X0,
             Expect::Ends(|t| matches!(t.outcome, RunOutcome::Failed { time: 0.0, .. }) && t.samples.is_empty())),
-        ("a period longer than the run: one tick", nominal, SampledSettings { control_period: 10.0, ..SAMPLED }, X0,
+        ("a period longer than the run: one tick", nominal, sampled_base().with_control_period(10.0), X0,
             Expect::Ends(|t| matches!(t.outcome, RunOutcome::TimedOut { .. }) && t.samples.len() == 2001 && all_finite(t))),
-        ("NaN command at a tick", &Poisoned { field: Field::Command, radius: 1.5 }, SAMPLED, X0,
+        ("NaN command at a tick", &Poisoned { field: Field::Command, radius: 1.5 }, sampled_base(), X0,
             Expect::Ends(|t| ended_not_finite(t, "command"))),
-        ("NaN correction at a tick", &Poisoned { field: Field::Correction, radius: 1.5 }, SAMPLED, X0,
+        ("NaN correction at a tick", &Poisoned { field: Field::Correction, radius: 1.5 }, sampled_base(), X0,
             Expect::Ends(|t| ended_not_finite(t, "correction"))),
         ("the held command overflows the state", &FLOORING,
-            SampledSettings { plant_step: 2.0, control_period: 2.0, hold: Hold::Command, duration: 10.0, ..SAMPLED }, Vector2::new(-1.0, 0.0),
+            sampled_base().with_plant_step(2.0).with_control_period(2.0).with_hold(Hold::Command).with_duration(10.0), Vector2::new(-1.0, 0.0),
             Expect::Ends(|t| matches!(t.outcome, RunOutcome::NotFinite { time: 0.0, what: "state" }) && t.samples.len() == 1)),
     ]
 }
@@ -348,23 +350,16 @@ fn simulate_sampled_refuses_bad_settings_and_ends_documented() {
 
 #[test]
 fn errors_name_the_numbers() {
-    let e = RunSettings {
-        duration: 1e5,
-        step: 1e-3,
-        ..RUN
-    }
-    .validate()
-    .unwrap_err();
+    let e = run_base()
+        .with_duration(1e5)
+        .with_step(1e-3)
+        .validate()
+        .unwrap_err();
     assert_eq!(
         e.to_string(),
         "duration of 100000 s at a step of 0.001 s is 100000000 steps, more than the limit of 1000000"
     );
-    let e = RunSettings {
-        stall_speed: -0.5,
-        ..RUN
-    }
-    .validate()
-    .unwrap_err();
+    let e = run_base().with_stall_speed(-0.5).validate().unwrap_err();
     assert_eq!(
         e.to_string(),
         "stall speed must not be negative, found -0.5"
@@ -419,12 +414,13 @@ fn run_settings(
         setting(0.0..0.1),
     )
         .prop_map(
-            |(step, duration, goal_tolerance, stop_at_goal, stall_speed)| RunSettings {
-                step,
-                duration,
-                goal_tolerance,
-                stop_at_goal,
-                stall_speed,
+            |(step, duration, goal_tolerance, stop_at_goal, stall_speed)| {
+                RunSettings::default()
+                    .with_step(step)
+                    .with_duration(duration)
+                    .with_goal_tolerance(goal_tolerance)
+                    .with_stop_at_goal(stop_at_goal)
+                    .with_stall_speed(stall_speed)
             },
         )
 }
@@ -609,11 +605,12 @@ fn nominal_run<D: DynamicalSystem<2>>(
 }
 
 fn spiral() -> SpiralDs {
-    SpiralDs::new(SpiralSettings {
-        decay_rate: 0.5,
-        angular_rate: 2.0,
-        attractor: Vector2::zeros(),
-    })
+    SpiralDs::new(
+        SpiralSettings::default()
+            .with_decay_rate(0.5)
+            .with_angular_rate(2.0)
+            .with_attractor(Vector2::zeros()),
+    )
     .unwrap()
 }
 
@@ -653,15 +650,7 @@ proptest! {
             Ok(n) => f64::from(n) * plant_step,
             Err(p) => p,
         };
-        let settings = SampledSettings {
-            plant_step,
-            control_period,
-            hold: if command { Hold::Command } else { Hold::Correction },
-            duration,
-            goal_tolerance,
-            stop_at_goal,
-            stall_speed,
-        };
+        let settings = SampledSettings::default().with_plant_step(plant_step).with_control_period(control_period).with_hold(if command { Hold::Command } else { Hold::Correction }).with_duration(duration).with_goal_tolerance(goal_tolerance).with_stop_at_goal(stop_at_goal).with_stall_speed(stall_speed);
         let ds = spiral();
         let ball = Ball::new(Vector2::new(1.0, 1.0), 0.5).unwrap();
         let got = simulate_sampled(&ds, &Nominal::new(&ds, ball), &ball, x0, &settings);
@@ -688,11 +677,7 @@ proptest! {
         let ds = spiral();
         let ball = Ball::new(Vector2::new(1.0, 1.0), 0.5).unwrap();
         let value = ClosedFormValue::new(&ds, ball, ClosedFormSettings::default()).unwrap();
-        let filter = StackedFilter::new(&ds, &value, ball, StackedSettings {
-            value_gain: 1.0,
-            safety_gain: 1.0,
-            infeasible: InfeasiblePolicy::Priority,
-        }).unwrap();
+        let filter = StackedFilter::new(&ds, &value, ball, StackedSettings::default().with_value_gain(1.0).with_safety_gain(1.0).with_infeasible(InfeasiblePolicy::Priority)).unwrap();
         let got = simulate(&ds, &filter, x0, &settings);
         let expected = documented_run_error(&settings, &x0);
         prop_assert_eq!(got.as_ref().err(), expected.as_ref());

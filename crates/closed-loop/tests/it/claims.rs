@@ -15,19 +15,21 @@ fn lowest(trace: &Trace<2>) -> f64 {
     trace.lowest_safety.unwrap().value
 }
 
-const METRICS: MetricSettings = MetricSettings {
-    intervention_threshold: 1e-9,
-    boundary_band: 0.1,
-};
+fn metric_settings() -> MetricSettings {
+    MetricSettings::default()
+        .with_intervention_threshold(1e-9)
+        .with_boundary_band(0.1)
+}
 
 /// The grazing setting: spiral from x0, a ball touching the nominal arc from outside with a
 /// clearance of 3% of its radius at the point reached at t = 1 s.
 fn grazing() -> (SpiralDs, Vector2<f64>, Ball<2>) {
-    let ds = SpiralDs::new(SpiralSettings {
-        decay_rate: 0.5,
-        angular_rate: 2.0,
-        attractor: Vector2::zeros(),
-    })
+    let ds = SpiralDs::new(
+        SpiralSettings::default()
+            .with_decay_rate(0.5)
+            .with_angular_rate(2.0)
+            .with_attractor(Vector2::zeros()),
+    )
     .unwrap();
     let x0 = Vector2::new(2.5, 0.0);
     let p = ds.flow(&x0, 1.0);
@@ -45,13 +47,12 @@ fn grazing() -> (SpiralDs, Vector2<f64>, Ball<2>) {
 #[test]
 fn grazing_spiral_cbf_on_v_never_intervenes_the_baselines_do() {
     let (ds, x0, ball) = grazing();
-    let settings = RunSettings {
-        step: 0.01,
-        duration: 12.0,
-        goal_tolerance: 0.02,
-        stop_at_goal: false,
-        stall_speed: 1e-3,
-    };
+    let settings = RunSettings::default()
+        .with_step(0.01)
+        .with_duration(12.0)
+        .with_goal_tolerance(0.02)
+        .with_stop_at_goal(false)
+        .with_stall_speed(1e-3);
     let nominal = simulate(&ds, &Nominal::new(&ds, ball), x0, &settings).unwrap();
     let clearance = nominal
         .samples
@@ -70,14 +71,13 @@ fn grazing_spiral_cbf_on_v_never_intervenes_the_baselines_do() {
         &ds,
         &value,
         ball,
-        CbfOnVSettings {
-            value_gain: 1.0,
-            infeasible: InfeasiblePolicy::Priority,
-        },
+        CbfOnVSettings::default()
+            .with_value_gain(1.0)
+            .with_infeasible(InfeasiblePolicy::Priority),
     )
     .unwrap();
     let run = simulate(&ds, &on_v, x0, &settings).unwrap();
-    let m = Metrics::of(&run, &nominal, &METRICS);
+    let m = Metrics::of(&run, &nominal, &metric_settings());
     assert_eq!(m.intervention_rate, 0.0);
     assert_eq!(m.total_effort, 0.0);
     // Bit for bit the nominal trajectory.
@@ -88,9 +88,9 @@ fn grazing_spiral_cbf_on_v_never_intervenes_the_baselines_do() {
         .all(|(a, b)| a.state == b.state));
     assert_eq!(run.lowest_safety, nominal.lowest_safety);
 
-    let on_h = CbfOnH::new(&ds, ball, CbfOnHSettings { safety_gain: 1.0 }).unwrap();
+    let on_h = CbfOnH::new(&ds, ball, CbfOnHSettings::default().with_safety_gain(1.0)).unwrap();
     let run_h = simulate(&ds, &on_h, x0, &settings).unwrap();
-    let m_h = Metrics::of(&run_h, &nominal, &METRICS);
+    let m_h = Metrics::of(&run_h, &nominal, &metric_settings());
     assert!(
         m_h.intervention_rate > 0.0 && m_h.path_deviation > 0.0,
         "{m_h:?}"
@@ -99,11 +99,14 @@ fn grazing_spiral_cbf_on_v_never_intervenes_the_baselines_do() {
     assert!(lowest(&run_h) >= 0.0, "{}", lowest(&run_h));
 
     for tail in [TailEffect::Removed, TailEffect::Present] {
-        let modulation =
-            ModulationFilter::new(&ds, vec![ball], ModulationSettings { tail_effect: tail })
-                .unwrap();
+        let modulation = ModulationFilter::new(
+            &ds,
+            vec![ball],
+            ModulationSettings::default().with_tail_effect(tail),
+        )
+        .unwrap();
         let run_m = simulate(&ds, &modulation, x0, &settings).unwrap();
-        let m_m = Metrics::of(&run_m, &nominal, &METRICS);
+        let m_m = Metrics::of(&run_m, &nominal, &metric_settings());
         assert!(
             m_m.intervention_rate > 0.0 && m_m.path_deviation > 0.0,
             "{tail:?}: {m_m:?}"
@@ -117,16 +120,15 @@ fn head_on_baselines_stall_the_stacked_filter_reaches_the_goal() {
     let ds = LinearDs::new(-Matrix2::identity(), Vector2::zeros()).unwrap();
     let ball = Ball::new(Vector2::new(2.0, 0.0), 0.5).unwrap();
     let x0 = Vector2::new(4.0, 0.0);
-    let settings = RunSettings {
-        step: 0.01,
-        duration: 20.0,
-        goal_tolerance: 0.05,
-        stop_at_goal: true,
-        stall_speed: 1e-3,
-    };
+    let settings = RunSettings::default()
+        .with_step(0.01)
+        .with_duration(20.0)
+        .with_goal_tolerance(0.05)
+        .with_stop_at_goal(true)
+        .with_stall_speed(1e-3);
     let stall = Vector2::new(2.5, 0.0);
 
-    let on_h = CbfOnH::new(&ds, ball, CbfOnHSettings { safety_gain: 1.0 }).unwrap();
+    let on_h = CbfOnH::new(&ds, ball, CbfOnHSettings::default().with_safety_gain(1.0)).unwrap();
     let trace = simulate(&ds, &on_h, x0, &settings).unwrap();
     assert!(
         (trace.final_state().unwrap() - stall).norm() < 1e-3,
@@ -142,9 +144,7 @@ fn head_on_baselines_stall_the_stacked_filter_reaches_the_goal() {
     let modulation = ModulationFilter::new(
         &ds,
         vec![ball],
-        ModulationSettings {
-            tail_effect: TailEffect::Removed,
-        },
+        ModulationSettings::default().with_tail_effect(TailEffect::Removed),
     )
     .unwrap();
     let trace = simulate(&ds, &modulation, x0, &settings).unwrap();
@@ -178,11 +178,10 @@ fn head_on_baselines_stall_the_stacked_filter_reaches_the_goal() {
         &ds,
         &value,
         ball,
-        StackedSettings {
-            value_gain: 1.0,
-            safety_gain: 1.0,
-            infeasible: InfeasiblePolicy::Priority,
-        },
+        StackedSettings::default()
+            .with_value_gain(1.0)
+            .with_safety_gain(1.0)
+            .with_infeasible(InfeasiblePolicy::Priority),
     )
     .unwrap();
     let trace = simulate(&ds, &stacked, x0, &settings).unwrap();

@@ -53,19 +53,19 @@ fn batch(seed: u64, runs: usize) -> Tally {
         not_reached: vec![],
         min_h: f64::INFINITY,
     };
-    let settings = RunSettings {
-        step: 0.02,
-        duration: 25.0,
-        goal_tolerance: 0.05,
-        stop_at_goal: true,
-        stall_speed: 1e-2,
-    };
+    let settings = RunSettings::default()
+        .with_step(0.02)
+        .with_duration(25.0)
+        .with_goal_tolerance(0.05)
+        .with_stop_at_goal(true)
+        .with_stall_speed(1e-2);
     while t.safe.runs() + t.unsafe_.runs() < runs {
-        let ds = SpiralDs::new(SpiralSettings {
-            decay_rate: rng.random_range(0.3..1.0),
-            angular_rate: rng.random_range(-2.5..2.5),
-            attractor: Vector2::zeros(),
-        })
+        let ds = SpiralDs::new(
+            SpiralSettings::default()
+                .with_decay_rate(rng.random_range(0.3..1.0))
+                .with_angular_rate(rng.random_range(-2.5..2.5))
+                .with_attractor(Vector2::zeros()),
+        )
         .unwrap();
         let r = rng.random_range(0.15..0.6);
         let d = rng.random_range(r + 0.1..2.5);
@@ -77,11 +77,10 @@ fn batch(seed: u64, runs: usize) -> Tally {
         }
         let value = ClosedFormValue::new(&ds, ball, ClosedFormSettings::default()).unwrap();
         let from_safe = value.evaluate(&x0).unwrap().value >= 0.0;
-        let gains = StackedSettings {
-            value_gain: rng.random_range(0.5..3.0),
-            safety_gain: rng.random_range(0.5..3.0),
-            infeasible: InfeasiblePolicy::Priority,
-        };
+        let gains = StackedSettings::default()
+            .with_value_gain(rng.random_range(0.5..3.0))
+            .with_safety_gain(rng.random_range(0.5..3.0))
+            .with_infeasible(InfeasiblePolicy::Priority);
         let filter = StackedFilter::new(&ds, &value, ball, gains).unwrap();
         let trace = simulate(&ds, &filter, x0, &settings).unwrap();
         // The lowest h over every RK4 stage, which includes every step start.

@@ -11,11 +11,12 @@ use nalgebra::{Matrix2, Vector2};
 use safety_qp::{FilterOutcome, FilterStatus, Nominal, SafetyFilter};
 
 fn spiral() -> SpiralDs {
-    SpiralDs::new(SpiralSettings {
-        decay_rate: 0.5,
-        angular_rate: 2.0,
-        attractor: Vector2::zeros(),
-    })
+    SpiralDs::new(
+        SpiralSettings::default()
+            .with_decay_rate(0.5)
+            .with_angular_rate(2.0)
+            .with_attractor(Vector2::zeros()),
+    )
     .unwrap()
 }
 
@@ -23,20 +24,21 @@ fn far_ball() -> Ball<2> {
     Ball::new(Vector2::new(10.0, 10.0), 1.0).unwrap()
 }
 
-pub const RUN: RunSettings = RunSettings {
-    step: 0.01,
-    duration: 6.0,
-    goal_tolerance: 0.01,
-    stop_at_goal: false,
-    stall_speed: 1e-3,
-};
+pub fn run_base() -> RunSettings {
+    RunSettings::default()
+        .with_step(0.01)
+        .with_duration(6.0)
+        .with_goal_tolerance(0.01)
+        .with_stop_at_goal(false)
+        .with_stall_speed(1e-3)
+}
 
 #[test]
 fn rk4_and_sampled_runs_follow_the_exact_flow() {
     let ds = spiral();
     let nominal = Nominal::new(&ds, far_ball());
     let x0 = Vector2::new(2.0, -1.0);
-    let trace = simulate(&ds, &nominal, x0, &RUN).unwrap();
+    let trace = simulate(&ds, &nominal, x0, &run_base()).unwrap();
     assert_eq!(trace.samples.len(), 601);
     let worst = trace
         .samples
@@ -44,15 +46,14 @@ fn rk4_and_sampled_runs_follow_the_exact_flow() {
         .map(|s| (s.state - ds.flow(&x0, s.time)).norm())
         .fold(0.0, f64::max);
     assert!(worst < 1e-8, "{worst}");
-    let sampled = SampledSettings {
-        plant_step: 0.001,
-        control_period: 0.01,
-        hold: Hold::Correction,
-        duration: 6.0,
-        goal_tolerance: 0.01,
-        stop_at_goal: false,
-        stall_speed: 1e-3,
-    };
+    let sampled = SampledSettings::default()
+        .with_plant_step(0.001)
+        .with_control_period(0.01)
+        .with_hold(Hold::Correction)
+        .with_duration(6.0)
+        .with_goal_tolerance(0.01)
+        .with_stop_at_goal(false)
+        .with_stall_speed(1e-3);
     let trace = simulate_sampled(&ds, &nominal, &far_ball(), x0, &sampled).unwrap();
     assert_eq!(trace.samples.len(), 6001);
     // A sampled run's lowest h is the lowest over its plant steps (the samples).
@@ -78,10 +79,7 @@ fn rk4_and_sampled_runs_follow_the_exact_flow() {
         &nominal,
         &far_ball(),
         x0,
-        &SampledSettings {
-            hold: Hold::Command,
-            ..sampled
-        },
+        &sampled.with_hold(Hold::Command),
     )
     .unwrap();
     let worst = held
@@ -127,7 +125,7 @@ fn a_failing_filter_ends_the_run_and_keeps_the_trace() {
             fail_beyond: 1.0,
         },
         Vector2::new(2.0, 0.0),
-        &RUN,
+        &run_base(),
     )
     .unwrap();
     let RunOutcome::Failed { time, .. } = trace.outcome else {
@@ -147,29 +145,22 @@ fn metrics_match_hand_computation() {
             fail_beyond: 0.0,
         },
         Vector2::new(2.0, 0.0),
-        &RunSettings {
-            duration: 1.0,
-            ..RUN
-        },
+        &run_base().with_duration(1.0),
     )
     .unwrap();
     let nominal = simulate(
         &ds,
         &Nominal::new(&ds, far_ball()),
         Vector2::new(2.0, 0.0),
-        &RunSettings {
-            duration: 1.0,
-            ..RUN
-        },
+        &run_base().with_duration(1.0),
     )
     .unwrap();
     let m = Metrics::of(
         &run,
         &nominal,
-        &MetricSettings {
-            intervention_threshold: 1e-9,
-            boundary_band: 10.0,
-        },
+        &MetricSettings::default()
+            .with_intervention_threshold(1e-9)
+            .with_boundary_band(10.0),
     );
     // A constant correction of 0.1 on 101 samples of 0.01 s.
     assert_eq!(m.intervention_rate, 1.0);
@@ -205,10 +196,9 @@ fn metrics_match_hand_computation() {
     let z = Metrics::of(
         &nominal,
         &nominal,
-        &MetricSettings {
-            intervention_threshold: 1e-9,
-            boundary_band: 0.0,
-        },
+        &MetricSettings::default()
+            .with_intervention_threshold(1e-9)
+            .with_boundary_band(0.0),
     );
     assert_eq!(
         (
@@ -245,39 +235,30 @@ fn settings_are_validated() {
     let nominal = Nominal::new(&ds, far_ball());
     let x0 = Vector2::new(1.0, 0.0);
     assert_eq!(
-        simulate(&ds, &nominal, x0, &RunSettings { step: 0.0, ..RUN }),
+        simulate(&ds, &nominal, x0, &run_base().with_step(0.0)),
         Err(Error::NotPositive {
             what: "step",
             value: 0.0
         })
     );
     assert_eq!(
-        simulate(
-            &ds,
-            &nominal,
-            x0,
-            &RunSettings {
-                duration: f64::NAN,
-                ..RUN
-            }
-        ),
+        simulate(&ds, &nominal, x0, &run_base().with_duration(f64::NAN)),
         Err(Error::NotFinite { what: "duration" })
     );
     assert_eq!(
-        simulate(&ds, &nominal, Vector2::new(f64::NAN, 0.0), &RUN),
+        simulate(&ds, &nominal, Vector2::new(f64::NAN, 0.0), &run_base()),
         Err(Error::NotFinite {
             what: "initial state"
         })
     );
-    let sampled = SampledSettings {
-        plant_step: 0.003,
-        control_period: 0.01,
-        hold: Hold::Command,
-        duration: 1.0,
-        goal_tolerance: 0.01,
-        stop_at_goal: true,
-        stall_speed: 0.0,
-    };
+    let sampled = SampledSettings::default()
+        .with_plant_step(0.003)
+        .with_control_period(0.01)
+        .with_hold(Hold::Command)
+        .with_duration(1.0)
+        .with_goal_tolerance(0.01)
+        .with_stop_at_goal(true)
+        .with_stall_speed(0.0);
     assert_eq!(
         simulate_sampled(&ds, &nominal, &far_ball(), x0, &sampled),
         Err(Error::PeriodNotMultiple {
@@ -286,14 +267,7 @@ fn settings_are_validated() {
         })
     );
     // A zero stall speed is allowed (stalled: no decrease of the distance at all).
-    assert_eq!(
-        SampledSettings {
-            plant_step: 0.001,
-            ..sampled
-        }
-        .validate(),
-        Ok(())
-    );
+    assert_eq!(sampled.with_plant_step(0.001).validate(), Ok(()));
 }
 
 /// The RK4 stage states of the step from x under x_dot = f(x), written out independently.
@@ -311,13 +285,12 @@ fn lowest_safety_sees_a_collision_inside_an_rk4_step() {
     // x0 + 0.125 f(x0) = (1.75, 0), the centre of a thin ball that no step start enters.
     let ds = LinearDs::new(-Matrix2::identity(), Vector2::zeros()).unwrap();
     let ball = Ball::new(Vector2::new(1.75, 0.0), 0.05).unwrap();
-    let settings = RunSettings {
-        step: 0.25,
-        duration: 2.0,
-        goal_tolerance: 0.01,
-        stop_at_goal: false,
-        stall_speed: 1e-3,
-    };
+    let settings = RunSettings::default()
+        .with_step(0.25)
+        .with_duration(2.0)
+        .with_goal_tolerance(0.01)
+        .with_stop_at_goal(false)
+        .with_stall_speed(1e-3);
     let x0 = Vector2::new(2.0, 0.0);
     let trace = simulate(&ds, &Nominal::new(&ds, ball), x0, &settings).unwrap();
     let min_sample = trace

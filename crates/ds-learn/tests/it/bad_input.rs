@@ -49,14 +49,9 @@ fn inward() -> Vec<Trajectory> {
 
 /// A fast setting of the learner for the tests.
 fn quick() -> LpvSettings {
-    LpvSettings {
-        gmm: GmmSettings {
-            max_components: 3,
-            ..GmmSettings::default()
-        },
-        features: ClusterFeatures::Position,
-        ..LpvSettings::default()
-    }
+    LpvSettings::default()
+        .with_gmm(GmmSettings::default().with_max_components(3))
+        .with_features(ClusterFeatures::Position)
 }
 
 fn stable() -> LinearDs<2> {
@@ -84,14 +79,9 @@ fn the_learner_refuses_bad_demonstrations_and_settings_naming_the_culprit() {
     let far = Vector2::new(1.0, 1.0);
     let mut short = inward();
     short[2].velocities.truncate(10);
-    let direction = |weight| LpvSettings {
-        features: ClusterFeatures::PositionAndDirection { weight },
-        ..quick()
-    };
-    let best = |weights| LpvSettings {
-        features: ClusterFeatures::BestDirectionWeight(weights),
-        ..quick()
-    };
+    let direction =
+        |weight| quick().with_features(ClusterFeatures::PositionAndDirection { weight });
+    let best = |weights| quick().with_features(ClusterFeatures::BestDirectionWeight(weights));
     let nan = f64::NAN;
     type Case = (&'static str, Result<ds_learn::LpvFit, Error>, &'static str);
     let fit = |demos: &[Trajectory], attractor, settings: &LpvSettings| {
@@ -162,10 +152,7 @@ fn the_learner_refuses_bad_demonstrations_and_settings_naming_the_culprit() {
             fit(
                 &inward(),
                 Vector2::zeros(),
-                &LpvSettings {
-                    stability_margin: f64::INFINITY,
-                    ..quick()
-                },
+                &quick().with_stability_margin(f64::INFINITY),
             ),
             "stability_margin = inf",
         ),
@@ -174,10 +161,7 @@ fn the_learner_refuses_bad_demonstrations_and_settings_naming_the_culprit() {
             fit(
                 &inward(),
                 Vector2::zeros(),
-                &LpvSettings {
-                    lyapunov_margin: 0.7,
-                    ..quick()
-                },
+                &quick().with_lyapunov_margin(0.7),
             ),
             "lyapunov_margin = 0.7",
         ),
@@ -186,23 +170,13 @@ fn the_learner_refuses_bad_demonstrations_and_settings_naming_the_culprit() {
             fit(
                 &inward(),
                 Vector2::zeros(),
-                &LpvSettings {
-                    convergence_tolerance: 1.0,
-                    ..quick()
-                },
+                &quick().with_convergence_tolerance(1.0),
             ),
             "convergence_tolerance = 1",
         ),
         (
             "stride 0",
-            fit(
-                &inward(),
-                Vector2::zeros(),
-                &LpvSettings {
-                    cluster_stride: 0,
-                    ..quick()
-                },
-            ),
+            fit(&inward(), Vector2::zeros(), &quick().with_cluster_stride(0)),
             "cluster_stride = 0 is out of range: it must be at least 1",
         ),
         (
@@ -210,13 +184,7 @@ fn the_learner_refuses_bad_demonstrations_and_settings_naming_the_culprit() {
             fit(
                 &inward(),
                 Vector2::zeros(),
-                &LpvSettings {
-                    gmm: GmmSettings {
-                        max_components: 1000,
-                        ..GmmSettings::default()
-                    },
-                    ..quick()
-                },
+                &quick().with_gmm(GmmSettings::default().with_max_components(1000)),
             ),
             "max_components = 1000 is out of range: it must be 1 to 100",
         ),
@@ -298,33 +266,12 @@ fn the_gmm_names_the_real_number() {
     ));
     for (bad, culprit) in [
         (
-            GmmSettings {
-                max_iterations: usize::MAX,
-                ..settings
-            },
+            settings.with_max_iterations(usize::MAX),
             "max_iterations = 18446744073709551615",
         ),
-        (
-            GmmSettings {
-                tolerance: f64::NAN,
-                ..settings
-            },
-            "tolerance = NaN",
-        ),
-        (
-            GmmSettings {
-                regularisation: -1.0,
-                ..settings
-            },
-            "regularisation = -1",
-        ),
-        (
-            GmmSettings {
-                max_components: 0,
-                ..settings
-            },
-            "max_components = 0",
-        ),
+        (settings.with_tolerance(f64::NAN), "tolerance = NaN"),
+        (settings.with_regularisation(-1.0), "regularisation = -1"),
+        (settings.with_max_components(0), "max_components = 0"),
     ] {
         assert_message(culprit, &select_gmm(&data, &bad).unwrap_err(), culprit);
         assert_message(culprit, &fit_gmm(&data, 1, &bad).unwrap_err(), culprit);
@@ -589,31 +536,23 @@ fn the_convex_steps_and_the_import_check_their_input() {
 #[test]
 fn the_neural_trainers_check_their_limits() {
     let demos = inward();
-    let settings = NodeSettings {
-        hidden: 2,
-        iterations: MAX_TRAINING_ITERATIONS + 1,
-        ..NodeSettings::default()
-    };
+    let settings = NodeSettings::default()
+        .with_hidden(2)
+        .with_iterations(MAX_TRAINING_ITERATIONS + 1);
     assert!(matches!(
         fit_stable_node(&demos, Vector2::zeros(), &settings, &mut |_| {}),
         Err(Error::CountOutOfRange { what: "iterations", value, .. }) if value == MAX_TRAINING_ITERATIONS + 1
     ));
-    let settings = NodeSettings {
-        hidden: 2,
-        iterations: 1,
-        ..NodeSettings::default()
-    };
+    let settings = NodeSettings::default().with_hidden(2).with_iterations(1);
     let err =
         fit_stable_node(&demos, Vector2::new(0.0, f64::NAN), &settings, &mut |_| {}).unwrap_err();
     assert_eq!(err, Error::NotFinite { what: "attractor" });
     let states = vec![Vector2::new(0.1, 0.2); 20];
     let mut targets = vec![0.5; 20];
     targets[13] = f64::NEG_INFINITY;
-    let settings = ValueNetSettings {
-        hidden: 2,
-        iterations: 1,
-        ..ValueNetSettings::default()
-    };
+    let settings = ValueNetSettings::default()
+        .with_hidden(2)
+        .with_iterations(1);
     assert!(matches!(
         fit_value_network(&states, &targets, &settings, &mut |_| {}),
         Err(Error::NonFiniteData {
@@ -621,10 +560,7 @@ fn the_neural_trainers_check_their_limits() {
             index: 13
         })
     ));
-    let forever = ValueNetSettings {
-        iterations: usize::MAX,
-        ..settings
-    };
+    let forever = settings.with_iterations(usize::MAX);
     assert!(matches!(
         fit_value_network(&states, &[0.5; 20], &forever, &mut |_| {}),
         Err(Error::CountOutOfRange {
@@ -719,7 +655,7 @@ proptest! {
         tolerance in any_number(),
         regularisation in any_number(),
     ) {
-        let settings = GmmSettings { max_components: k, max_iterations: iterations, tolerance, regularisation, seed: 1 };
+        let settings = GmmSettings::default().with_max_components(k).with_max_iterations(iterations).with_tolerance(tolerance).with_regularisation(regularisation).with_seed(1);
         if let Ok(g) = fit_gmm(&data, k, &settings) {
             prop_assert!(g.bic.is_finite() && g.log_likelihood.is_finite());
             prop_assert!((g.weights.iter().sum::<f64>() - 1.0).abs() < 1e-9);
@@ -791,11 +727,7 @@ proptest! {
             demos[k].velocities[i].y = value;
         }
         let attractor = Vector2::new(shift * 1e-3, 0.0);
-        let settings = LpvSettings {
-            stability_margin: margin,
-            features: ClusterFeatures::PositionAndDirection { weight },
-            ..quick()
-        };
+        let settings = quick().with_stability_margin(margin).with_features(ClusterFeatures::PositionAndDirection { weight });
         let result = fit_lpvds(&demos, attractor, &settings, &mut |_| {});
         if let Ok(fit) = result {
             prop_assert!(fit.ds.certificate().decay_rate() > 0.0);
@@ -818,14 +750,14 @@ proptest! {
                 velocities: d.velocities.iter().map(|v| v * scale).collect(),
             })
             .collect();
-        let settings = NodeSettings { hidden: 2, iterations: 2, stride: 5, learning_rate: rate.abs(), ..NodeSettings::default() };
+        let settings = NodeSettings::default().with_hidden(2).with_iterations(2).with_stride(5).with_learning_rate(rate.abs());
         if let Ok(fit) = fit_stable_node(&demos, Vector2::zeros(), &settings, &mut |_| {}) {
             prop_assert!(fit.loss.is_finite());
             prop_assert!(fit.ds.velocity(&demos[0].positions[3]).iter().all(|c| c.is_finite()));
         }
         let states: Vec<Vector2<f64>> = demos[0].positions.clone();
         let targets: Vec<f64> = states.iter().map(|x| x.norm() * target).collect();
-        let settings = ValueNetSettings { hidden: 2, iterations: 2, learning_rate: rate.abs(), seed: 1 };
+        let settings = ValueNetSettings::default().with_hidden(2).with_iterations(2).with_learning_rate(rate.abs()).with_seed(1);
         if let Ok(fit) = fit_value_network(&states, &targets, &settings, &mut |_| {}) {
             prop_assert!(fit.loss.is_finite());
             let (v, g) = fit.network.value_and_gradient(&states[0]);

@@ -31,13 +31,11 @@ fn demonstrations() -> Vec<Trajectory> {
 }
 
 fn short() -> LatentSettings {
-    LatentSettings {
-        layers: 4,
-        features: 8,
-        iterations: 150,
-        stride: 5,
-        ..LatentSettings::default()
-    }
+    LatentSettings::default()
+        .with_layers(4)
+        .with_features(8)
+        .with_iterations(150)
+        .with_stride(5)
 }
 
 #[test]
@@ -47,10 +45,7 @@ fn short_training_lowers_the_loss_converges_and_is_deterministic() {
         LatentDynamics::UnitSpeed { core_radius: 0.02 },
         LatentDynamics::Exponential { rate: 1.0 },
     ] {
-        let settings = LatentSettings {
-            dynamics,
-            ..short()
-        };
+        let settings = short().with_dynamics(dynamics);
         let mut reports = Vec::new();
         let fit = fit_latent_ds(&demos, Vector2::zeros(), &settings, &mut |p| {
             reports.push(p)
@@ -86,38 +81,23 @@ fn bad_settings_and_data_are_typed_errors() {
     let demos = demonstrations();
     let run = |s: LatentSettings| fit_latent_ds(&demos, Vector2::zeros(), &s, &mut |_| {});
     assert!(matches!(
-        run(LatentSettings {
-            layers: 0,
-            ..short()
-        }),
+        run(short().with_layers(0)),
         Err(Error::CountOutOfRange { .. })
     ));
     assert!(matches!(
-        run(LatentSettings {
-            features: 65,
-            ..short()
-        }),
+        run(short().with_features(65)),
         Err(Error::CountOutOfRange { .. })
     ));
     assert!(matches!(
-        run(LatentSettings {
-            learning_rate: f64::NAN,
-            ..short()
-        }),
+        run(short().with_learning_rate(f64::NAN)),
         Err(Error::OutOfRange { .. })
     ));
     assert!(matches!(
-        run(LatentSettings {
-            dynamics: LatentDynamics::Exponential { rate: 0.0 },
-            ..short()
-        }),
+        run(short().with_dynamics(LatentDynamics::Exponential { rate: 0.0 })),
         Err(Error::OutOfRange { .. })
     ));
     assert!(matches!(
-        run(LatentSettings {
-            dynamics: LatentDynamics::UnitSpeed { core_radius: -1.0 },
-            ..short()
-        }),
+        run(short().with_dynamics(LatentDynamics::UnitSpeed { core_radius: -1.0 })),
         Err(Error::OutOfRange { .. })
     ));
     let mut bad = demos.clone();

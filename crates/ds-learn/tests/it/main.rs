@@ -4,7 +4,7 @@
 //! input.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use datasets::{load_lasa, Source};
+use datasets::{load_lasa, test_data};
 use ds_learn::evaluation::{evaluate, reproduce};
 use ds_learn::{
     fit_gmm, fit_lpvds, import_lpvds_json, select_gmm, Error, GmmSettings, LpvSettings, SplitMix64,
@@ -14,26 +14,15 @@ use ds_models::{DynamicalSystem, LpvDs, LpvDsParameters};
 use geometry::{Ball, SafetyFunction};
 use nalgebra::{Matrix2, Vector2};
 use reach_value::{Horizon, HorizonRule, RolloutSettings, RolloutValue, ValueFunction};
-use std::path::PathBuf;
 
 mod bad_input;
 mod latent;
 mod node;
 
-fn data_dir() -> PathBuf {
-    std::env::var_os("DSREACH_DATA_DIR")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| {
-            PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data"))
-        })
-}
-
-fn jshape() -> (Vec<Trajectory>, f64) {
-    let source = Source {
-        allow_download: false,
-        ..Source::from_env().with_data_dir(data_dir())
-    };
-    let s = load_lasa("JShape", &source).unwrap();
+/// JShape from the data folder or the cache, or `None` (skipped with one line naming
+/// DSREACH_DATA_DIR, unless DSREACH_REQUIRE_DATA=1, which fails: `datasets::test_data`).
+fn jshape() -> Option<(Vec<Trajectory>, f64)> {
+    let s = test_data::or_skip(load_lasa("JShape", &test_data::source())).unwrap()?;
     let demos = s
         .demonstrations
         .iter()
@@ -42,7 +31,7 @@ fn jshape() -> (Vec<Trajectory>, f64) {
             velocities: d.velocities.clone(),
         })
         .collect();
-    (demos, s.dt)
+    Some((demos, s.dt))
 }
 
 #[test]
@@ -67,10 +56,7 @@ fn gmm_recovers_well_separated_clusters_and_bic_picks_their_number() {
             );
         }
     }
-    let settings = GmmSettings {
-        max_components: 6,
-        ..GmmSettings::default()
-    };
+    let settings = GmmSettings::default().with_max_components(6);
     let (g, scores) = select_gmm(&data, &settings).unwrap();
     assert_eq!(g.weights.len(), 3, "{scores:?}");
     for c in &centres {
@@ -106,7 +92,9 @@ fn gmm_recovers_well_separated_clusters_and_bic_picks_their_number() {
 
 #[test]
 fn lpvds_on_jshape_is_certified_converges_and_is_deterministic() {
-    let (demos, dt) = jshape();
+    let Some((demos, dt)) = jshape() else {
+        return;
+    };
     let settings = LpvSettings::default();
     let fit = fit_lpvds(&demos, Vector2::zeros(), &settings, &mut |_| {}).unwrap();
     let ds = &fit.ds;
@@ -173,17 +161,18 @@ fn rollout_value_on_the_learned_lpvds_matches_an_independent_integration() {
     let ds = LpvDs::new(parameters).unwrap();
     // An obstacle on the J's path (metres), eta = 1 mm, the horizon from the learned certificate.
     let ball = Ball::new(Vector2::new(-0.012, -0.008), 0.004).unwrap();
-    let settings = RolloutSettings {
-        horizon: Horizon {
-            rule: HorizonRule::LyapunovLevel,
-            eta: 1e-3,
-        },
-        relative_tolerance: 1e-10,
-        absolute_tolerance: 1e-13,
-        ..RolloutSettings::default()
-    };
+    let settings = RolloutSettings::default()
+        .with_horizon(
+            Horizon::default()
+                .with_rule(HorizonRule::LyapunovLevel)
+                .with_eta(1e-3),
+        )
+        .with_relative_tolerance(1e-10)
+        .with_absolute_tolerance(1e-13);
     let v = RolloutValue::new(&ds, ball, settings).unwrap();
-    let (demos, _) = jshape();
+    let Some((demos, _)) = jshape() else {
+        return;
+    };
     let mut unsafe_starts = 0;
     let mut worst: f64 = 0.0;
     let mut rng = SplitMix64::new(5);
@@ -217,12 +206,10 @@ fn rollout_value_on_the_learned_lpvds_matches_an_independent_integration() {
     let fast = RolloutValue::new(
         &ds,
         ball,
-        RolloutSettings {
-            relative_tolerance: 1e-5,
-            absolute_tolerance: 1e-8,
-            samples_per_step: 1,
-            ..settings
-        },
+        settings
+            .with_relative_tolerance(1e-5)
+            .with_absolute_tolerance(1e-8)
+            .with_samples_per_step(1),
     )
     .unwrap();
     let (mut dv, mut dg): (f64, f64) = (0.0, 0.0);

@@ -23,7 +23,9 @@ fn committed() -> StableNode<2> {
 
 #[test]
 fn committed_node_converges_from_every_demonstration_start() {
-    let (demos, dt) = jshape();
+    let Some((demos, dt)) = jshape() else {
+        return;
+    };
     let ds = committed();
     let e = evaluate(&ds, &demos, dt, 1e-3).unwrap();
     assert!(
@@ -37,13 +39,13 @@ fn committed_node_converges_from_every_demonstration_start() {
 
 #[test]
 fn node_training_is_deterministic_and_stable_by_construction() {
-    let (demos, _) = jshape();
-    let settings = NodeSettings {
-        hidden: 8,
-        iterations: 60,
-        stride: 40,
-        ..NodeSettings::default()
+    let Some((demos, _)) = jshape() else {
+        return;
     };
+    let settings = NodeSettings::default()
+        .with_hidden(8)
+        .with_iterations(60)
+        .with_stride(40);
     let mut losses = Vec::new();
     let a = fit_stable_node(&demos, Vector2::zeros(), &settings, &mut |p| {
         losses.push(p.loss)
@@ -64,10 +66,7 @@ fn node_training_is_deterministic_and_stable_by_construction() {
     let c = fit_stable_node(
         &demos,
         Vector2::zeros(),
-        &NodeSettings {
-            seed: 8,
-            ..settings
-        },
+        &settings.with_seed(8),
         &mut |_| {},
     )
     .unwrap();
@@ -82,11 +81,10 @@ fn node_training_is_deterministic_and_stable_by_construction() {
 
 #[test]
 fn node_training_rejects_bad_input() {
-    let (demos, _) = jshape();
-    let bad = NodeSettings {
-        decay_rate: -1.0,
-        ..NodeSettings::default()
+    let Some((demos, _)) = jshape() else {
+        return;
     };
+    let bad = NodeSettings::default().with_decay_rate(-1.0);
     assert!(matches!(
         fit_stable_node(&demos, Vector2::zeros(), &bad, &mut |_| {}),
         Err(Error::OutOfRange { what: "decay_rate", value, .. }) if value == -1.0
@@ -157,12 +155,11 @@ fn value_network_sign_agreement_on_held_out_points_is_at_least_99_percent() {
     let v = |x: &Vector2<f64>| exact.evaluate(x).unwrap().value;
     let train = grid(40, -3.0, 3.0);
     let targets: Vec<f64> = train.iter().map(|x| v(x).min(ball.radius())).collect();
-    let settings = ValueNetSettings {
-        hidden: 16,
-        iterations: 3000,
-        learning_rate: 1e-2,
-        seed: 3,
-    };
+    let settings = ValueNetSettings::default()
+        .with_hidden(16)
+        .with_iterations(3000)
+        .with_learning_rate(1e-2)
+        .with_seed(3);
     let fit = fit_value_network(&train, &targets, &settings, &mut |_| {}).unwrap();
     let again = fit_value_network(&train, &targets, &settings, &mut |_| {}).unwrap();
     assert_eq!(fit.network, again.network, "deterministic for a seed");

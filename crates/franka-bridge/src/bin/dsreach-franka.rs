@@ -138,13 +138,12 @@ fn run_loop<B: ArmBackend>(
     let shaper = ArmShaper::new(chain, &limits, &config.shaper_settings(), q0)?;
     let obstacles = obstacles(config, sphere)?;
     let epoch = SystemTime::now().duration_since(UNIX_EPOCH)?;
-    let log_settings = LogSettings {
-        flush_period: config
+    let log_settings = LogSettings::default().with_flush_period(
+        config
             .log
             .flush_ms
             .map_or(LogSettings::default().flush_period, Duration::from_millis),
-        ..LogSettings::default()
-    };
+    );
     let log = McapLog::create(
         &config.log.path,
         log_settings,

@@ -55,10 +55,7 @@ fn run(o: &Options) -> Result<(), String> {
     let epoch = SystemTime::now()
         .duration_since(UNIX_EPOCH)
         .map_err(|e| e.to_string())?;
-    let settings = LogSettings {
-        flush_period: o.flush,
-        ..LogSettings::default()
-    };
+    let settings = LogSettings::default().with_flush_period(o.flush);
     let epoch_ns = u64::try_from(epoch.as_nanos()).unwrap_or(u64::MAX);
     let mut log = McapLog::create(&o.out, settings, epoch_ns).map_err(|e| e.to_string())?;
     let mut watchdog = Watchdog::new(WatchdogSettings::default()).map_err(|e| e.to_string())?;

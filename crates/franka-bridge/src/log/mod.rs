@@ -109,6 +109,7 @@ pub struct TickRecord {
 
 /// Settings of a log.
 #[derive(Clone, Debug, PartialEq)]
+#[non_exhaustive]
 pub struct LogSettings {
     /// Log time between chunk flushes; (0, [`MAX_FLUSH_PERIOD`]]. Default 50 ms.
     pub flush_period: Duration,
@@ -122,6 +123,19 @@ impl Default for LogSettings {
             flush_period: Duration::from_millis(50),
             frame_id: "base".into(),
         }
+    }
+}
+
+impl LogSettings {
+    /// These settings with [`LogSettings::flush_period`] set to `flush_period`.
+    pub fn with_flush_period(mut self, flush_period: Duration) -> Self {
+        self.flush_period = flush_period;
+        self
+    }
+    /// These settings with [`LogSettings::frame_id`] set to `frame_id`.
+    pub fn with_frame_id(mut self, frame_id: String) -> Self {
+        self.frame_id = frame_id;
+        self
     }
 }
 

@@ -10,7 +10,7 @@
 //! ```
 
 use franka_bridge::log::{read_log, LogEnd};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 
 #[test]
@@ -24,22 +24,12 @@ fn the_fci_backend_moves_franka_sim_toward_the_goal_without_a_reflex() {
     if !cfg!(feature = "fci") {
         panic!("DSREACH_FRANKA_SIM=1 needs the fci feature: cargo test -p franka-bridge --features fci");
     }
-    let data = std::env::var_os("DSREACH_DATA_DIR")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data"));
-    let urdf = data.join("robots/fr3.urdf");
-    if !urdf.is_file() {
-        assert!(
-            std::env::var("DSREACH_REQUIRE_DATA").as_deref() != Ok("1"),
-            "DSREACH_REQUIRE_DATA=1 but {} is missing",
-            urdf.display()
-        );
-        eprintln!(
-            "franka-sim tier skipped: {} not found (set DSREACH_DATA_DIR)",
-            urdf.display()
-        );
+    // The URDF from the data folder, or a one-line skip (a failure under DSREACH_REQUIRE_DATA=1).
+    let Some(urdf) =
+        datasets::test_data::or_skip(datasets::test_data::file("robots/fr3.urdf")).unwrap()
+    else {
         return;
-    }
+    };
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/franka-sim");
     let out = std::env::temp_dir().join(format!("dsreach-franka-sim-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&out);

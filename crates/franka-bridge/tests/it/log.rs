@@ -328,10 +328,7 @@ fn the_replay_feeds_the_recorded_obstacles_back_at_their_times() {
 fn a_flush_period_beyond_100_ms_is_refused() {
     let dir = folder("settings");
     for period in [Duration::ZERO, Duration::from_millis(101)] {
-        let settings = LogSettings {
-            flush_period: period,
-            ..LogSettings::default()
-        };
+        let settings = LogSettings::default().with_flush_period(period);
         assert!(matches!(
             McapLog::create(&dir.join("x.mcap"), settings, 0),
             Err(LogError::BadFlushPeriod { .. })

@@ -107,10 +107,7 @@ fn a_stopped_stream_ramps_the_command_to_zero_within_the_configured_time() {
 #[test]
 fn motion_resumes_only_after_the_configured_number_of_fresh_frames() {
     for release_frames in [1, 5, 12] {
-        let settings = WatchdogSettings {
-            release_frames,
-            ..WatchdogSettings::default()
-        };
+        let settings = WatchdogSettings::default().with_release_frames(release_frames);
         let mut run = Run::new(settings);
         run.ticks(50, true);
         run.ticks(80, false);
@@ -179,11 +176,9 @@ fn frames_far_apart_or_untracked_do_not_release_the_stop() {
 
 #[test]
 fn an_aging_sample_is_inflated_by_the_speed_bound_times_its_age() {
-    let settings = WatchdogSettings {
-        max_obstacle_speed: 2.0,
-        release_frames: 1,
-        ..WatchdogSettings::default()
-    };
+    let settings = WatchdogSettings::default()
+        .with_max_obstacle_speed(2.0)
+        .with_release_frames(1);
     let mut w = Watchdog::new(settings).unwrap();
     let t0 = Duration::from_secs(3);
     w.observe(&frame(1, t0, true));

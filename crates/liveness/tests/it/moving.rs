@@ -8,13 +8,12 @@ use nalgebra::{Matrix2, Vector2};
 use safety_qp::{CbfOnH, CbfOnHSettings, Nominal};
 
 fn settings(duration: f64) -> RunSettings {
-    RunSettings {
-        step: 0.01,
-        duration,
-        goal_tolerance: 0.05,
-        stop_at_goal: true,
-        stall_speed: 1e-3,
-    }
+    RunSettings::default()
+        .with_step(0.01)
+        .with_duration(duration)
+        .with_goal_tolerance(0.05)
+        .with_stop_at_goal(true)
+        .with_stall_speed(1e-3)
 }
 
 fn decay() -> LinearDs<2> {
@@ -25,7 +24,7 @@ fn decay() -> LinearDs<2> {
 fn without_motion_it_is_simulate() {
     let ds = decay();
     let ball = Ball::new(Vector2::new(1.0, 0.1), 0.3).unwrap();
-    let filter = CbfOnH::new(&ds, ball, CbfOnHSettings { safety_gain: 1.0 }).unwrap();
+    let filter = CbfOnH::new(&ds, ball, CbfOnHSettings::default().with_safety_gain(1.0)).unwrap();
     let x0 = Vector2::new(2.5, 0.0);
     let plain = simulate(&ds, &filter, x0, &settings(8.0)).unwrap();
     let mut f = &filter;
@@ -42,10 +41,7 @@ fn the_update_comes_before_every_evaluation_at_its_stage_time() {
     let ds = decay();
     let mut filter = Nominal::new(&ds, Ball::new(Vector2::new(5.0, 5.0), 0.5).unwrap());
     let mut times = Vec::new();
-    let run = RunSettings {
-        stop_at_goal: false,
-        ..settings(0.03)
-    };
+    let run = settings(0.03).with_stop_at_goal(false);
     simulate_moving(&ds, &mut filter, Vector2::new(1.0, 0.0), &run, |_, t| {
         times.push(t);
         Ok::<(), closed_loop::Error>(())
@@ -138,10 +134,7 @@ fn an_update_error_stops_the_run_and_is_returned() {
     assert_eq!(result.unwrap_err(), Stop::Refused { time: 0.5 });
     assert_eq!(calls_after, 1, "nothing runs after the refusal");
     // Settings are checked first and come back through From.
-    let bad = RunSettings {
-        step: f64::NAN,
-        ..settings(5.0)
-    };
+    let bad = settings(5.0).with_step(f64::NAN);
     let result = simulate_moving(&ds, &mut filter, Vector2::new(2.0, 0.0), &bad, |_, _| {
         Ok::<(), Stop>(())
     });

@@ -32,11 +32,12 @@ fn minus_identity() -> LinearDs<2> {
 }
 
 fn spiral() -> SpiralDs {
-    SpiralDs::new(SpiralSettings {
-        decay_rate: 0.5,
-        angular_rate: 2.0,
-        attractor: V2::zeros(),
-    })
+    SpiralDs::new(
+        SpiralSettings::default()
+            .with_decay_rate(0.5)
+            .with_angular_rate(2.0)
+            .with_attractor(V2::zeros()),
+    )
     .unwrap()
 }
 
@@ -113,10 +114,7 @@ fn follows_the_rule<const N: usize>(r: &Result<ValueSample<N>, Error>) -> bool {
 fn every_reproduced_case_now_holds() {
     // grid_intervals = usize::MAX used to wrap n + 1 to 0 and return the cap (+1.49) inside the
     // ball; every count setting has a checked range now.
-    let huge_grid = ClosedFormSettings {
-        grid_intervals: usize::MAX,
-        ..ClosedFormSettings::default()
-    };
+    let huge_grid = ClosedFormSettings::default().with_grid_intervals(usize::MAX);
     assert!(matches!(
         ClosedFormValue::new(minus_identity(), head_on_ball(), huge_grid),
         Err(Error::OutOfRange {
@@ -125,32 +123,20 @@ fn every_reproduced_case_now_holds() {
             ..
         })
     ));
-    let huge_budget = ClosedFormSettings {
-        max_refinements: MAX_REFINEMENTS + 1,
-        ..ClosedFormSettings::default()
-    };
+    let huge_budget = ClosedFormSettings::default().with_max_refinements(MAX_REFINEMENTS + 1);
     assert!(ClosedFormValue::new(minus_identity(), head_on_ball(), huge_budget).is_err());
     for (what, settings) in [
         (
             "samples_per_step",
-            RolloutSettings {
-                samples_per_step: MAX_SAMPLES_PER_STEP + 1,
-                ..RolloutSettings::default()
-            },
+            RolloutSettings::default().with_samples_per_step(MAX_SAMPLES_PER_STEP + 1),
         ),
         (
             "max_steps",
-            RolloutSettings {
-                max_steps: MAX_STEPS + 1,
-                ..RolloutSettings::default()
-            },
+            RolloutSettings::default().with_max_steps(MAX_STEPS + 1),
         ),
         (
             "max_refinements",
-            RolloutSettings {
-                max_refinements: usize::MAX,
-                ..RolloutSettings::default()
-            },
+            RolloutSettings::default().with_max_refinements(usize::MAX),
         ),
     ] {
         assert!(
@@ -161,11 +147,10 @@ fn every_reproduced_case_now_holds() {
             "{what}"
         );
     }
-    let many_samples = SoftminSettings {
-        horizon: Default::default(),
-        samples: MAX_SOFTMIN_SAMPLES + 1,
-        sharpness: 10.0,
-    };
+    let many_samples = SoftminSettings::default()
+        .with_horizon(Default::default())
+        .with_samples(MAX_SOFTMIN_SAMPLES + 1)
+        .with_sharpness(10.0);
     assert!(matches!(
         SoftminValue::new(spiral(), head_on_ball(), many_samples),
         Err(Error::OutOfRange {
@@ -186,11 +171,10 @@ fn every_reproduced_case_now_holds() {
     let soft = SoftminValue::new(
         minus_identity(),
         head_on_ball(),
-        SoftminSettings {
-            horizon: Default::default(),
-            samples: 100,
-            sharpness: 50.0,
-        },
+        SoftminSettings::default()
+            .with_horizon(Default::default())
+            .with_samples(100)
+            .with_sharpness(50.0),
     )
     .unwrap();
     for x in [
@@ -233,13 +217,7 @@ fn every_reproduced_case_now_holds() {
     let node_value = RolloutValue::new(
         &node,
         node_ball,
-        RolloutSettings {
-            horizon: reach_value::Horizon {
-                eta: 1e-3,
-                ..Default::default()
-            },
-            ..RolloutSettings::default()
-        },
+        RolloutSettings::default().with_horizon(reach_value::Horizon::default().with_eta(1e-3)),
     )
     .unwrap();
     assert!(matches!(
@@ -268,11 +246,10 @@ fn every_reproduced_case_now_holds() {
         let soft = SoftminValue::new(
             minus_identity(),
             faulty,
-            SoftminSettings {
-                horizon: Default::default(),
-                samples: 50,
-                sharpness: 50.0,
-            },
+            SoftminSettings::default()
+                .with_horizon(Default::default())
+                .with_samples(50)
+                .with_sharpness(50.0),
         );
         for r in [
             cf.unwrap().evaluate(&x),
@@ -294,10 +271,7 @@ fn a_search_without_any_bound_is_an_error_not_a_value() {
     let shape = Unbounded(Ball::new(V2::new(0.0, -1.0), 0.3).unwrap());
     for settings in [
         ClosedFormSettings::default(),
-        ClosedFormSettings {
-            max_refinements: 0,
-            ..ClosedFormSettings::default()
-        },
+        ClosedFormSettings::default().with_max_refinements(0),
     ] {
         let cf = ClosedFormValue::new(spiral(), shape, settings).unwrap();
         let r = cf.evaluate(&V2::new(2.5, 0.0));
@@ -312,20 +286,18 @@ fn a_search_without_any_bound_is_an_error_not_a_value() {
 fn an_exhausted_search_errs_on_the_unsafe_side_and_says_so() {
     // The long-horizon case of the issue (sigma = 0.05, omega = 2, a 15 cm ball) with no
     // refinement budget and the fewest grid intervals: V is then a certified lower bound.
-    let slow = SpiralDs::new(SpiralSettings {
-        decay_rate: 0.05,
-        angular_rate: 2.0,
-        attractor: V2::zeros(),
-    })
+    let slow = SpiralDs::new(
+        SpiralSettings::default()
+            .with_decay_rate(0.05)
+            .with_angular_rate(2.0)
+            .with_attractor(V2::zeros()),
+    )
     .unwrap();
     let ball = Ball::new(V2::new(0.0, -1.0), 0.15).unwrap();
     let starved = ClosedFormValue::new(
         &slow,
         ball,
-        ClosedFormSettings {
-            max_refinements: 0,
-            ..ClosedFormSettings::default()
-        },
+        ClosedFormSettings::default().with_max_refinements(0),
     )
     .unwrap();
     let full = ClosedFormValue::new(&slow, ball, ClosedFormSettings::default()).unwrap();
@@ -376,7 +348,7 @@ proptest! {
         let soft = SoftminValue::new(
             spiral(),
             ball,
-            SoftminSettings { horizon: Default::default(), samples: 64, sharpness: 30.0 },
+            SoftminSettings::default().with_horizon(Default::default()).with_samples(64).with_sharpness(30.0),
         )
         .unwrap();
         for r in [cf.evaluate(&x), ro.evaluate(&x), soft.evaluate(&x)] {

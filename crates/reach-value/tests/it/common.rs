@@ -13,11 +13,12 @@ pub type V2 = Vector2<f64>;
 
 /// The three DS of the acceptance tests, each with an obstacle some rollouts hit.
 pub fn systems() -> Vec<(&'static str, Box<dyn ds_models::Flow<2>>, Ball<2>)> {
-    let spiral = SpiralDs::new(SpiralSettings {
-        decay_rate: 0.4,
-        angular_rate: 1.5,
-        attractor: V2::zeros(),
-    })
+    let spiral = SpiralDs::new(
+        SpiralSettings::default()
+            .with_decay_rate(0.4)
+            .with_angular_rate(1.5)
+            .with_attractor(V2::zeros()),
+    )
     .unwrap();
     let minus_identity = LinearDs::new(-Matrix2::identity(), V2::zeros()).unwrap();
     let non_normal = LinearDs::new(Matrix2::new(-1.0, 3.0, 0.0, -2.0), V2::zeros()).unwrap();
@@ -41,21 +42,17 @@ pub fn systems() -> Vec<(&'static str, Box<dyn ds_models::Flow<2>>, Ball<2>)> {
 }
 
 pub fn closed_form_settings(rule: HorizonRule, cap: HorizonCap) -> ClosedFormSettings {
-    ClosedFormSettings {
-        horizon: Horizon { rule, eta: 0.01 },
-        cap,
-        ..ClosedFormSettings::default()
-    }
+    ClosedFormSettings::default()
+        .with_horizon(Horizon::default().with_rule(rule).with_eta(0.01))
+        .with_cap(cap)
 }
 
 pub fn tight_rollout_settings(rule: HorizonRule, cap: HorizonCap) -> RolloutSettings {
-    RolloutSettings {
-        horizon: Horizon { rule, eta: 0.01 },
-        cap,
-        relative_tolerance: 1e-11,
-        absolute_tolerance: 1e-13,
-        ..RolloutSettings::default()
-    }
+    RolloutSettings::default()
+        .with_horizon(Horizon::default().with_rule(rule).with_eta(0.01))
+        .with_cap(cap)
+        .with_relative_tolerance(1e-11)
+        .with_absolute_tolerance(1e-13)
 }
 
 pub fn closed_form(

@@ -275,9 +275,7 @@ fn bad_input_is_a_typed_error() {
         LatentValue::new(
             ds.clone(),
             obstacle(),
-            &LatentObstacleSettings {
-                boundary_samples: 2
-            }
+            &LatentObstacleSettings::default().with_boundary_samples(2)
         ),
         Err(Error::OutOfRange { .. })
     ));

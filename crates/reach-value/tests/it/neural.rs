@@ -46,13 +46,11 @@ fn rk4(ds: &StableNode<2>, x: Vector2<f64>, t: f64, dt: f64) -> Vector2<f64> {
 const ETA: f64 = 1e-3;
 
 fn settings() -> RolloutSettings {
-    RolloutSettings {
-        horizon: Horizon {
-            rule: HorizonRule::LyapunovLevel,
-            eta: ETA,
-        },
-        ..RolloutSettings::default()
-    }
+    RolloutSettings::default().with_horizon(
+        Horizon::default()
+            .with_rule(HorizonRule::LyapunovLevel)
+            .with_eta(ETA),
+    )
 }
 
 #[test]
@@ -79,23 +77,15 @@ fn learned_horizon_ends_in_the_eta_ball_and_is_time_consistent() {
         assert!(later.time <= t.time - s + 1e-9, "{} {}", later.time, t.time);
     }
     // The paper's rule needs c2, which a learned V_L lacks.
-    let paper = Horizon {
-        rule: HorizonRule::PaperTfin,
-        eta: ETA,
-    };
+    let paper = Horizon::default()
+        .with_rule(HorizonRule::PaperTfin)
+        .with_eta(ETA);
     assert!(matches!(
         paper.bind(ds.certificate()),
         Err(Error::HorizonNeedsQuadratic)
     ));
     assert!(matches!(
-        RolloutValue::new(
-            &ds,
-            ball(),
-            RolloutSettings {
-                horizon: paper,
-                ..settings()
-            }
-        ),
+        RolloutValue::new(&ds, ball(), settings().with_horizon(paper)),
         Err(Error::HorizonNeedsQuadratic)
     ));
 }

@@ -29,17 +29,11 @@ const AGREEMENT: f64 = 1e-6;
 const REFERENCE_ACCURACY: f64 = 1e-9;
 
 fn uncapped_closed_form() -> ClosedFormSettings {
-    ClosedFormSettings {
-        cap: HorizonCap::Off,
-        ..ClosedFormSettings::default()
-    }
+    ClosedFormSettings::default().with_cap(HorizonCap::Off)
 }
 
 fn uncapped_rollout() -> RolloutSettings {
-    RolloutSettings {
-        cap: HorizonCap::Off,
-        ..RolloutSettings::default()
-    }
+    RolloutSettings::default().with_cap(HorizonCap::Off)
 }
 
 fn rk4<const N: usize>(a: &SMatrix<f64, N, N>, e: &SVector<f64, N>, h: f64) -> SVector<f64, N> {
@@ -295,11 +289,12 @@ fn predicted_values_agree_with_a_fine_reference_and_are_never_false_safe_in_2d()
         let velocity = random_velocity::<2>(&mut rng);
         let left = (STATES - tally.states).min(30);
         if rng.random_bool(0.5) {
-            let spiral = SpiralDs::new(SpiralSettings {
-                decay_rate: decay,
-                angular_rate: rotation,
-                attractor: Vector2::zeros(),
-            })
+            let spiral = SpiralDs::new(
+                SpiralSettings::default()
+                    .with_decay_rate(decay)
+                    .with_angular_rate(rotation)
+                    .with_attractor(Vector2::zeros()),
+            )
             .unwrap();
             let a = *spiral.system_matrix();
             sweep(&spiral, &a, &ball, &velocity, &mut rng, left, &mut tally);
@@ -353,11 +348,12 @@ type Moved = Translated<Ball<2>, 2>;
 /// A spiral and a ball that crosses its rollouts, at its pose now.
 fn scene(rng: &mut SmallRng) -> (SpiralDs, Moved, V2) {
     let (decay, rotation) = (rng.random_range(0.2..1.0), rng.random_range(-3.0..3.0));
-    let spiral = SpiralDs::new(SpiralSettings {
-        decay_rate: decay,
-        angular_rate: rotation,
-        attractor: V2::zeros(),
-    })
+    let spiral = SpiralDs::new(
+        SpiralSettings::default()
+            .with_decay_rate(decay)
+            .with_angular_rate(rotation)
+            .with_attractor(V2::zeros()),
+    )
     .unwrap();
     let ball = random_ball::<2>(rng, 0.5);
     let ball = Ball::new(*ball.centre(), ball.radius().max(0.2)).unwrap();
@@ -379,11 +375,9 @@ fn time_derivative_and_gradient_match_finite_differences() {
         let rollout = RolloutValue::new(
             &spiral,
             shape,
-            RolloutSettings {
-                relative_tolerance: 1e-11,
-                absolute_tolerance: 1e-13,
-                ..uncapped_rollout()
-            },
+            uncapped_rollout()
+                .with_relative_tolerance(1e-11)
+                .with_absolute_tolerance(1e-13),
         )
         .unwrap();
         // The pose a time dt from now: the value functions with the obstacle moved by v dt.
@@ -600,11 +594,12 @@ fn the_cap_and_bad_velocities_are_refused() {
 /// bound it had: V must be that lower bound (`MinimiserKind::Bound`), below the fine reference.
 #[test]
 fn a_search_that_locates_no_minimiser_reports_its_bound() {
-    let ds = SpiralDs::new(SpiralSettings {
-        decay_rate: 0.744241217062962,
-        angular_rate: 2.269328772447949,
-        attractor: Vector2::zeros(),
-    })
+    let ds = SpiralDs::new(
+        SpiralSettings::default()
+            .with_decay_rate(0.744241217062962)
+            .with_angular_rate(2.269328772447949)
+            .with_attractor(Vector2::zeros()),
+    )
     .unwrap();
     let angle: f64 = 0.07145998902223923;
     let rotation = Matrix2::new(angle.cos(), -angle.sin(), angle.sin(), angle.cos());
@@ -615,13 +610,11 @@ fn a_search_that_locates_no_minimiser_reports_its_bound() {
     )
     .unwrap();
     let velocity = Vector2::new(-0.040183729757163306, 0.8486068149134096);
-    let settings = ClosedFormSettings {
-        horizon: reach_value::Horizon {
-            rule: reach_value::HorizonRule::LyapunovLevel,
-            eta: 0.01,
-        },
-        ..uncapped_closed_form()
-    };
+    let settings = uncapped_closed_form().with_horizon(
+        reach_value::Horizon::default()
+            .with_rule(reach_value::HorizonRule::LyapunovLevel)
+            .with_eta(0.01),
+    );
     let value = MovingObstacle::new(
         ClosedFormValue::new(&ds, cuboid, settings).unwrap(),
         velocity,

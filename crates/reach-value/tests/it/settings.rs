@@ -19,12 +19,12 @@ fn ball() -> Ball<2> {
 
 #[test]
 fn constructors_reject_bad_settings() {
-    let bad_eta = |eta: f64| ClosedFormSettings {
-        horizon: Horizon {
-            rule: HorizonRule::LyapunovLevel,
-            eta,
-        },
-        ..ClosedFormSettings::default()
+    let bad_eta = |eta: f64| {
+        ClosedFormSettings::default().with_horizon(
+            Horizon::default()
+                .with_rule(HorizonRule::LyapunovLevel)
+                .with_eta(eta),
+        )
     };
     assert!(matches!(
         ClosedFormValue::new(ds(), ball(), bad_eta(0.0)),
@@ -34,10 +34,7 @@ fn constructors_reject_bad_settings() {
         ClosedFormValue::new(ds(), ball(), bad_eta(f64::NAN)),
         Err(Error::NotFinite { .. })
     ));
-    let zero_grid = ClosedFormSettings {
-        grid_intervals: 0,
-        ..ClosedFormSettings::default()
-    };
+    let zero_grid = ClosedFormSettings::default().with_grid_intervals(0);
     assert!(matches!(
         ClosedFormValue::new(ds(), ball(), zero_grid),
         Err(Error::OutOfRange {
@@ -46,34 +43,22 @@ fn constructors_reject_bad_settings() {
             ..
         })
     ));
-    let bad_tie = ClosedFormSettings {
-        tie_tolerance: -1.0,
-        ..ClosedFormSettings::default()
-    };
+    let bad_tie = ClosedFormSettings::default().with_tie_tolerance(-1.0);
     assert!(matches!(
         ClosedFormValue::new(ds(), ball(), bad_tie),
         Err(Error::NotPositive { .. })
     ));
-    let bad_rtol = RolloutSettings {
-        relative_tolerance: 0.0,
-        ..RolloutSettings::default()
-    };
+    let bad_rtol = RolloutSettings::default().with_relative_tolerance(0.0);
     assert!(matches!(
         RolloutValue::new(ds(), ball(), bad_rtol),
         Err(Error::NotPositive { .. })
     ));
-    let bad_atol = RolloutSettings {
-        absolute_tolerance: f64::INFINITY,
-        ..RolloutSettings::default()
-    };
+    let bad_atol = RolloutSettings::default().with_absolute_tolerance(f64::INFINITY);
     assert!(matches!(
         RolloutValue::new(ds(), ball(), bad_atol),
         Err(Error::NotFinite { .. })
     ));
-    let no_samples = RolloutSettings {
-        samples_per_step: 0,
-        ..RolloutSettings::default()
-    };
+    let no_samples = RolloutSettings::default().with_samples_per_step(0);
     assert!(matches!(
         RolloutValue::new(ds(), ball(), no_samples),
         Err(Error::OutOfRange {
@@ -82,11 +67,10 @@ fn constructors_reject_bad_settings() {
             ..
         })
     ));
-    let one_sample = SoftminSettings {
-        horizon: Horizon::default(),
-        samples: 1,
-        sharpness: 10.0,
-    };
+    let one_sample = SoftminSettings::default()
+        .with_horizon(Horizon::default())
+        .with_samples(1)
+        .with_sharpness(10.0);
     assert!(matches!(
         SoftminValue::new(ds(), ball(), one_sample),
         Err(Error::OutOfRange {
@@ -95,11 +79,10 @@ fn constructors_reject_bad_settings() {
             ..
         })
     ));
-    let flat = SoftminSettings {
-        horizon: Horizon::default(),
-        samples: 10,
-        sharpness: 0.0,
-    };
+    let flat = SoftminSettings::default()
+        .with_horizon(Horizon::default())
+        .with_samples(10)
+        .with_sharpness(0.0);
     assert!(matches!(
         SoftminValue::new(ds(), ball(), flat),
         Err(Error::NotPositive { .. })
@@ -119,21 +102,21 @@ fn obstacle_over_the_attractor_is_rejected() {
         RolloutValue::new(ds(), grazing, RolloutSettings::default()),
         Err(Error::AttractorNotClear { .. })
     ));
-    let spiral = SpiralDs::new(SpiralSettings {
-        decay_rate: 1.0,
-        angular_rate: 1.0,
-        attractor: V2::new(1.0, 1.0),
-    })
+    let spiral = SpiralDs::new(
+        SpiralSettings::default()
+            .with_decay_rate(1.0)
+            .with_angular_rate(1.0)
+            .with_attractor(V2::new(1.0, 1.0)),
+    )
     .unwrap();
     assert!(matches!(
         SoftminValue::new(
             spiral,
             Ball::new(V2::new(1.0, 1.2), 0.3).unwrap(),
-            SoftminSettings {
-                horizon: Horizon::default(),
-                samples: 10,
-                sharpness: 5.0
-            }
+            SoftminSettings::default()
+                .with_horizon(Horizon::default())
+                .with_samples(10)
+                .with_sharpness(5.0)
         ),
         Err(Error::AttractorNotClear { .. })
     ));
@@ -146,15 +129,7 @@ fn bad_states_and_failed_integrations_are_typed_errors() {
         cf.evaluate(&V2::new(f64::NAN, 0.0)),
         Err(Error::NotFinite { .. })
     ));
-    let ro = RolloutValue::new(
-        ds(),
-        ball(),
-        RolloutSettings {
-            max_steps: 2,
-            ..RolloutSettings::default()
-        },
-    )
-    .unwrap();
+    let ro = RolloutValue::new(ds(), ball(), RolloutSettings::default().with_max_steps(2)).unwrap();
     assert!(matches!(
         ro.evaluate(&V2::new(f64::INFINITY, 0.0)),
         Err(Error::NotFinite { .. })

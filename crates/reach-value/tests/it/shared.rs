@@ -35,13 +35,11 @@ fn lpvds() -> LpvDs<2> {
 
 /// The settings of safety-qp's `lpvds_rollout_k5` bench (eta = 1 mm).
 fn lpvds_settings() -> RolloutSettings {
-    RolloutSettings {
-        horizon: Horizon {
-            rule: HorizonRule::LyapunovLevel,
-            eta: 1e-3,
-        },
-        ..RolloutSettings::default()
-    }
+    RolloutSettings::default().with_horizon(
+        Horizon::default()
+            .with_rule(HorizonRule::LyapunovLevel)
+            .with_eta(1e-3),
+    )
 }
 
 /// The five balls of the bench, around the LPV-DS attractor at the origin.
@@ -217,11 +215,12 @@ fn shared_rollout_equals_separate_rollouts_on_random_spirals_and_linear_ds() {
     for scene in 0..40 {
         let decay = 0.2 * 5f64.powf(rng.random_range(0.0..1.0));
         let rotation = rng.random_range(-3.0..3.0);
-        let spiral = SpiralDs::new(SpiralSettings {
-            decay_rate: decay,
-            angular_rate: rotation,
-            attractor: V2::zeros(),
-        })
+        let spiral = SpiralDs::new(
+            SpiralSettings::default()
+                .with_decay_rate(decay)
+                .with_angular_rate(rotation)
+                .with_attractor(V2::zeros()),
+        )
         .unwrap();
         let skew = Matrix2::new(1.0, rng.random_range(-1.0..1.0), 0.0, 1.0);
         let a =
@@ -232,11 +231,9 @@ fn shared_rollout_equals_separate_rollouts_on_random_spirals_and_linear_ds() {
         } else {
             HorizonCap::EtaBall
         };
-        let settings = RolloutSettings {
-            cap,
-            samples_per_step: 1 + scene % 3,
-            ..RolloutSettings::default()
-        };
+        let settings = RolloutSettings::default()
+            .with_cap(cap)
+            .with_samples_per_step(1 + scene % 3);
         let systems: [&dyn DynamicalSystem<2>; 2] = [&spiral, &linear];
         for ds in systems {
             let (values, names, r) = random_scene(&mut rng, ds, settings, V2::zeros(), 2.0, 0.6);
@@ -333,11 +330,12 @@ impl SafetyFunction<2> for NanBeyond {
 
 #[test]
 fn bad_input_gives_typed_errors() {
-    let spiral = SpiralDs::new(SpiralSettings {
-        decay_rate: 0.5,
-        angular_rate: 2.0,
-        attractor: V2::zeros(),
-    })
+    let spiral = SpiralDs::new(
+        SpiralSettings::default()
+            .with_decay_rate(0.5)
+            .with_angular_rate(2.0)
+            .with_attractor(V2::zeros()),
+    )
     .unwrap();
     let ball = |x: f64, y: f64| Ball::new(V2::new(x, y), 0.3).unwrap();
     let settings = RolloutSettings::default();
@@ -378,18 +376,9 @@ fn bad_input_gives_typed_errors() {
 
     // Settings are checked as for one RolloutValue.
     for bad in [
-        RolloutSettings {
-            samples_per_step: 0,
-            ..settings
-        },
-        RolloutSettings {
-            relative_tolerance: f64::NAN,
-            ..settings
-        },
-        RolloutSettings {
-            max_steps: usize::MAX,
-            ..settings
-        },
+        settings.with_samples_per_step(0),
+        settings.with_relative_tolerance(f64::NAN),
+        settings.with_max_steps(usize::MAX),
     ] {
         let alone = RolloutValue::new(&spiral, ball(0.0, -1.0), bad).map(|_| ());
         assert!(alone.is_err());

@@ -144,11 +144,12 @@ fn values_agree_with_a_fine_reference_and_are_never_false_safe_in_2d() {
         let ball = random_ball::<2>(&mut rng);
         let left = (10_000 - tally.states).min(50);
         if rng.random_bool(0.5) {
-            let spiral = SpiralDs::new(SpiralSettings {
-                decay_rate: decay,
-                angular_rate: rotation,
-                attractor: Vector2::zeros(),
-            })
+            let spiral = SpiralDs::new(
+                SpiralSettings::default()
+                    .with_decay_rate(decay)
+                    .with_angular_rate(rotation)
+                    .with_attractor(Vector2::zeros()),
+            )
             .unwrap();
             let a = *spiral.system_matrix();
             sweep(&spiral, &a, &ball, &mut rng, left, &mut tally);
@@ -208,11 +209,12 @@ fn star_obstacles_are_resolved_not_given_up() {
     use reach_value::{MinimiserKind, RolloutSettings, RolloutValue};
     // The case found by the liveness benchmark: V = 0.254 at tau = 0.316 s, reported as the
     // bound -0.322 before.
-    let ds = SpiralDs::new(SpiralSettings {
-        decay_rate: 0.6071533783783942,
-        angular_rate: 1.5194726324494958,
-        attractor: Vector2::zeros(),
-    })
+    let ds = SpiralDs::new(
+        SpiralSettings::default()
+            .with_decay_rate(0.6071533783783942)
+            .with_angular_rate(1.5194726324494958)
+            .with_attractor(Vector2::zeros()),
+    )
     .unwrap();
     let star = StarShape::flower(
         Vector2::new(0.20400402796982847, 0.7853485163672745),
@@ -237,11 +239,12 @@ fn star_obstacles_are_resolved_not_given_up() {
     let mut rng = SmallRng::seed_from_u64(5);
     let (mut evaluated, mut bounds) = (0, 0);
     for _ in 0..60 {
-        let ds = SpiralDs::new(SpiralSettings {
-            decay_rate: rng.random_range(0.2..1.0),
-            angular_rate: rng.random_range(-3.0..3.0),
-            attractor: Vector2::zeros(),
-        })
+        let ds = SpiralDs::new(
+            SpiralSettings::default()
+                .with_decay_rate(rng.random_range(0.2..1.0))
+                .with_angular_rate(rng.random_range(-3.0..3.0))
+                .with_attractor(Vector2::zeros()),
+        )
         .unwrap();
         let radius = rng.random_range(0.2..0.5);
         let d = radius * 1.2 + rng.random_range(0.2..2.0);
@@ -288,11 +291,12 @@ fn a_minimum_next_to_a_falling_low_end_is_located() {
     use ds_models::Flow;
     use geometry::{Flower, StarShape};
     use reach_value::MinimiserKind;
-    let ds = SpiralDs::new(SpiralSettings {
-        decay_rate: 0.5942734577773183,
-        angular_rate: 1.0213683320065758,
-        attractor: Vector2::zeros(),
-    })
+    let ds = SpiralDs::new(
+        SpiralSettings::default()
+            .with_decay_rate(0.5942734577773183)
+            .with_angular_rate(1.0213683320065758)
+            .with_attractor(Vector2::zeros()),
+    )
     .unwrap();
     let star = StarShape::flower(
         Vector2::new(2.616045908938141, -1.0537405009823988),
@@ -304,13 +308,11 @@ fn a_minimum_next_to_a_falling_low_end_is_located() {
         },
     )
     .unwrap();
-    let settings = ClosedFormSettings {
-        horizon: reach_value::Horizon {
-            rule: reach_value::HorizonRule::LyapunovLevel,
-            eta: 0.01,
-        },
-        ..ClosedFormSettings::default()
-    };
+    let settings = ClosedFormSettings::default().with_horizon(
+        reach_value::Horizon::default()
+            .with_rule(reach_value::HorizonRule::LyapunovLevel)
+            .with_eta(0.01),
+    );
     let value = ClosedFormValue::new(&ds, star, settings).unwrap();
     let x = Vector2::new(2.131277078823974, -0.6346643405195562);
     let sample = value.evaluate(&x).unwrap();

@@ -109,11 +109,10 @@ fn softmin_is_a_lower_bound_of_the_continuous_minimum_with_exact_gradient() {
     assert!(softmin(&[f64::INFINITY; 2], 1.0, &mut [0.0; 2]).is_none());
 
     for (name, ds, ball) in systems() {
-        let settings = SoftminSettings {
-            horizon: closed_form_settings(HorizonRule::LyapunovLevel, HorizonCap::Off).horizon,
-            samples: 200,
-            sharpness: 40.0,
-        };
+        let settings = SoftminSettings::default()
+            .with_horizon(closed_form_settings(HorizonRule::LyapunovLevel, HorizonCap::Off).horizon)
+            .with_samples(200)
+            .with_sharpness(40.0);
         let v = SoftminValue::new(ds.as_ref(), ball, settings).unwrap();
         let mut rng = SmallRng::seed_from_u64(22);
         for _ in 0..200 {
@@ -171,11 +170,10 @@ fn a_small_obstacle_between_softmin_samples_is_not_read_as_safe() {
     let v = SoftminValue::new(
         &ds,
         ball,
-        SoftminSettings {
-            horizon: closed_form_settings(HorizonRule::LyapunovLevel, HorizonCap::Off).horizon,
-            samples: 20,
-            sharpness: 100.0,
-        },
+        SoftminSettings::default()
+            .with_horizon(closed_form_settings(HorizonRule::LyapunovLevel, HorizonCap::Off).horizon)
+            .with_samples(20)
+            .with_sharpness(100.0),
     )
     .unwrap();
     let x = V2::new(4.0, 0.0);

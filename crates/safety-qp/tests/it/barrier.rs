@@ -16,11 +16,12 @@ use safety_qp::{
 };
 
 fn spiral(rng: &mut SmallRng) -> SpiralDs {
-    SpiralDs::new(SpiralSettings {
-        decay_rate: rng.random_range(0.2..1.0),
-        angular_rate: rng.random_range(-3.0..3.0),
-        attractor: Vector2::zeros(),
-    })
+    SpiralDs::new(
+        SpiralSettings::default()
+            .with_decay_rate(rng.random_range(0.2..1.0))
+            .with_angular_rate(rng.random_range(-3.0..3.0))
+            .with_attractor(Vector2::zeros()),
+    )
     .unwrap()
 }
 
@@ -43,10 +44,7 @@ fn state(rng: &mut SmallRng) -> Vector2<f64> {
 /// The V-row recovery (`Recovery::Imminent`), whose every tick is the QP over the documented
 /// rows; the default escape's recovery ticks are checked in `escape.rs`.
 pub(crate) fn v_rows() -> BarrierSettings {
-    BarrierSettings {
-        recovery: Recovery::Imminent { within: 1.0 },
-        ..BarrierSettings::default()
-    }
+    BarrierSettings::default().with_recovery(Recovery::Imminent { within: 1.0 })
 }
 
 #[test]
@@ -291,10 +289,7 @@ fn each_tick_is_the_qp_over_its_rows_on_the_exact_and_the_clarabel_path() {
     let mut rng = SmallRng::seed_from_u64(122);
     let mut counts = Compared::default();
     for recovery in [v_rows().recovery, Recovery::Plain] {
-        let settings = BarrierSettings {
-            recovery,
-            ..BarrierSettings::default()
-        };
+        let settings = BarrierSettings::default().with_recovery(recovery);
         for _ in 0..30 {
             let ds = spiral(&mut rng);
             let obstacles = balls(&mut rng, 6);
@@ -355,11 +350,12 @@ fn each_tick_is_the_qp_over_its_rows_on_the_exact_and_the_clarabel_path() {
 #[test]
 fn a_moved_obstacle_gives_the_tick_of_a_filter_built_there() {
     let mut rng = SmallRng::seed_from_u64(123);
-    let ds = SpiralDs::new(SpiralSettings {
-        decay_rate: 0.5,
-        angular_rate: 2.0,
-        attractor: Vector2::zeros(),
-    })
+    let ds = SpiralDs::new(
+        SpiralSettings::default()
+            .with_decay_rate(0.5)
+            .with_angular_rate(2.0)
+            .with_attractor(Vector2::zeros()),
+    )
     .unwrap();
     let ball = Ball::new(Vector2::new(1.0, 0.5), 0.3).unwrap();
     let other = Ball::new(Vector2::new(-1.2, -0.4), 0.25).unwrap();
@@ -410,17 +406,19 @@ fn a_moved_obstacle_gives_the_tick_of_a_filter_built_there() {
 
 #[test]
 fn bad_settings_and_mismatched_models_are_typed_errors() {
-    let ds = SpiralDs::new(SpiralSettings {
-        decay_rate: 0.5,
-        angular_rate: 2.0,
-        attractor: Vector2::zeros(),
-    })
+    let ds = SpiralDs::new(
+        SpiralSettings::default()
+            .with_decay_rate(0.5)
+            .with_angular_rate(2.0)
+            .with_attractor(Vector2::zeros()),
+    )
     .unwrap();
-    let other = SpiralDs::new(SpiralSettings {
-        decay_rate: 0.5,
-        angular_rate: -2.0,
-        attractor: Vector2::zeros(),
-    })
+    let other = SpiralDs::new(
+        SpiralSettings::default()
+            .with_decay_rate(0.5)
+            .with_angular_rate(-2.0)
+            .with_attractor(Vector2::zeros()),
+    )
     .unwrap();
     let ball = Ball::new(Vector2::new(1.0, 0.5), 0.3).unwrap();
     let v = ClosedFormValue::new(&ds, ball, ClosedFormSettings::default()).unwrap();
@@ -442,49 +440,16 @@ fn bad_settings_and_mismatched_models_are_typed_errors() {
         Some(Error::MismatchedDs { obstacle: 1 })
     ));
     for (s, what) in [
+        (d.with_safety_margin(-0.1), "margin"),
+        (d.with_safety_margin(f64::NAN), "margin"),
+        (d.with_safety_gain(0.0), "alpha_h"),
+        (d.with_value_gain(f64::INFINITY), "alpha_V"),
         (
-            BarrierSettings {
-                safety_margin: -0.1,
-                ..d
-            },
-            "margin",
-        ),
-        (
-            BarrierSettings {
-                safety_margin: f64::NAN,
-                ..d
-            },
-            "margin",
-        ),
-        (
-            BarrierSettings {
-                safety_gain: 0.0,
-                ..d
-            },
-            "alpha_h",
-        ),
-        (
-            BarrierSettings {
-                value_gain: f64::INFINITY,
-                ..d
-            },
-            "alpha_V",
-        ),
-        (
-            BarrierSettings {
-                recovery: Recovery::Imminent { within: 0.0 },
-                ..d
-            },
+            d.with_recovery(Recovery::Imminent { within: 0.0 }),
             "look-ahead",
         ),
         (
-            BarrierSettings {
-                lyapunov: Some(safety_qp::LyapunovSlack {
-                    gain: 1.0,
-                    weight: -1.0,
-                }),
-                ..d
-            },
+            d.with_lyapunov(Some(safety_qp::LyapunovSlack::new(1.0, -1.0))),
             "slack weight",
         ),
     ] {
@@ -493,11 +458,12 @@ fn bad_settings_and_mismatched_models_are_typed_errors() {
     }
     // A gain so large that alpha V overflows makes a row infinite, which would compare as
     // satisfied: an error, never a Passthrough (found by review: V = -1.7 passed through).
-    let head_on = SpiralDs::new(SpiralSettings {
-        decay_rate: 0.5,
-        angular_rate: 2.0,
-        attractor: Vector2::zeros(),
-    })
+    let head_on = SpiralDs::new(
+        SpiralSettings::default()
+            .with_decay_rate(0.5)
+            .with_angular_rate(2.0)
+            .with_attractor(Vector2::zeros()),
+    )
     .unwrap();
     let big = ClosedFormValue::new(
         &head_on,
@@ -507,14 +473,7 @@ fn bad_settings_and_mismatched_models_are_typed_errors() {
     .unwrap();
     let x = Vector2::new(4.0, 0.0);
     assert!(big.evaluate(&x).unwrap().value < 0.0);
-    let huge = BarrierFilter::new(
-        vec![&big],
-        BarrierSettings {
-            value_gain: f64::MAX,
-            ..v_rows()
-        },
-    )
-    .unwrap();
+    let huge = BarrierFilter::new(vec![&big], v_rows().with_value_gain(f64::MAX)).unwrap();
     assert!(matches!(huge.filter(&x), Err(Error::NotFinite { .. })));
     // A non-finite state is an error, never a tick.
     let filter = BarrierFilter::new(vec![&v], d).unwrap();
@@ -577,16 +536,14 @@ fn in_three_dimensions_every_row_holds_after_the_tick() {
 #[test]
 fn a_moving_obstacle_adds_its_rates_to_the_rows() {
     use reach_value::{HorizonCap, MovingObstacle, ValueInputs};
-    let ds = SpiralDs::new(SpiralSettings {
-        decay_rate: 0.5,
-        angular_rate: 2.0,
-        attractor: Vector2::zeros(),
-    })
+    let ds = SpiralDs::new(
+        SpiralSettings::default()
+            .with_decay_rate(0.5)
+            .with_angular_rate(2.0)
+            .with_attractor(Vector2::zeros()),
+    )
     .unwrap();
-    let uncapped = ClosedFormSettings {
-        cap: HorizonCap::Off,
-        ..ClosedFormSettings::default()
-    };
+    let uncapped = ClosedFormSettings::default().with_cap(HorizonCap::Off);
     let ball = Translated::new(
         Ball::new(Vector2::new(1.0, 0.5), 0.3).unwrap(),
         Vector2::zeros(),

@@ -33,29 +33,35 @@ fn fixture<T: serde::de::DeserializeOwned>(name: &str) -> T {
     serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
 }
 
-const STACKED: StackedSettings = StackedSettings {
-    value_gain: 1.0,
-    safety_gain: 2.0,
-    infeasible: InfeasiblePolicy::Priority,
-};
-const CBF_V: CbfOnVSettings = CbfOnVSettings {
-    value_gain: 1.0,
-    infeasible: InfeasiblePolicy::Priority,
-};
-const CBF_H: CbfOnHSettings = CbfOnHSettings { safety_gain: 1.0 };
-const SLACK: LyapunovSlackSettings = LyapunovSlackSettings {
-    value_gain: 1.0,
-    lyapunov_gain: 0.5,
-    slack_weight: 10.0,
-    infeasible: InfeasiblePolicy::Priority,
-};
+fn stacked_settings() -> StackedSettings {
+    StackedSettings::default()
+        .with_value_gain(1.0)
+        .with_safety_gain(2.0)
+        .with_infeasible(InfeasiblePolicy::Priority)
+}
+fn cbf_v_settings() -> CbfOnVSettings {
+    CbfOnVSettings::default()
+        .with_value_gain(1.0)
+        .with_infeasible(InfeasiblePolicy::Priority)
+}
+fn cbf_h_settings() -> CbfOnHSettings {
+    CbfOnHSettings::default().with_safety_gain(1.0)
+}
+fn slack_settings() -> LyapunovSlackSettings {
+    LyapunovSlackSettings::default()
+        .with_value_gain(1.0)
+        .with_lyapunov_gain(0.5)
+        .with_slack_weight(10.0)
+        .with_infeasible(InfeasiblePolicy::Priority)
+}
 
 fn spiral(decay_rate: f64) -> SpiralDs {
-    SpiralDs::new(SpiralSettings {
-        decay_rate,
-        angular_rate: 2.0,
-        attractor: Vector2::zeros(),
-    })
+    SpiralDs::new(
+        SpiralSettings::default()
+            .with_decay_rate(decay_rate)
+            .with_angular_rate(2.0)
+            .with_attractor(Vector2::zeros()),
+    )
     .unwrap()
 }
 
@@ -116,11 +122,10 @@ fn every_value_function_and_filter_tick_allocates_nothing() {
     let softmin = SoftminValue::new(
         &ordinary,
         ball,
-        SoftminSettings {
-            horizon: Default::default(),
-            samples: 200,
-            sharpness: 40.0,
-        },
+        SoftminSettings::default()
+            .with_horizon(Default::default())
+            .with_samples(200)
+            .with_sharpness(40.0),
     )
     .unwrap();
     let values: [(&str, &dyn ValueFunction<2>); 5] = [
@@ -157,17 +162,16 @@ fn every_value_function_and_filter_tick_allocates_nothing() {
 
     // Every filter, over the closed-form V (2-D) and 3-D.
     let nominal = Nominal::new(&ordinary, ball);
-    let cbf_v = CbfOnV::new(&ordinary, &closed, ball, CBF_V).unwrap();
-    let cbf_h = CbfOnH::new(&ordinary, ball, CBF_H).unwrap();
-    let stacked = StackedFilter::new(&ordinary, &closed, ball, STACKED).unwrap();
-    let stacked_rollout = StackedFilter::new(&ordinary, &rollout, ball, STACKED).unwrap();
-    let slack = LyapunovSlackFilter::new(&ordinary, &closed, ball, SLACK).unwrap();
+    let cbf_v = CbfOnV::new(&ordinary, &closed, ball, cbf_v_settings()).unwrap();
+    let cbf_h = CbfOnH::new(&ordinary, ball, cbf_h_settings()).unwrap();
+    let stacked = StackedFilter::new(&ordinary, &closed, ball, stacked_settings()).unwrap();
+    let stacked_rollout =
+        StackedFilter::new(&ordinary, &rollout, ball, stacked_settings()).unwrap();
+    let slack = LyapunovSlackFilter::new(&ordinary, &closed, ball, slack_settings()).unwrap();
     let modulation = ModulationFilter::new(
         &ordinary,
         vec![ball, Ball::new(Vector2::new(1.5, 1.0), 0.2).unwrap()],
-        ModulationSettings {
-            tail_effect: TailEffect::Removed,
-        },
+        ModulationSettings::default().with_tail_effect(TailEffect::Removed),
     )
     .unwrap();
     let second = Ball::new(Vector2::new(1.6, 0.8), 0.3).unwrap();
@@ -193,10 +197,7 @@ fn every_value_function_and_filter_tick_allocates_nothing() {
         BarrierSettings::default(),
     )
     .unwrap();
-    let uncapped = ClosedFormSettings {
-        cap: reach_value::HorizonCap::Off,
-        ..ClosedFormSettings::default()
-    };
+    let uncapped = ClosedFormSettings::default().with_cap(reach_value::HorizonCap::Off);
     let predicted = reach_value::MovingObstacle::new(
         ClosedFormValue::new(&ordinary, ball, uncapped).unwrap(),
         Vector2::new(0.3, -0.2),
@@ -245,10 +246,9 @@ fn every_value_function_and_filter_tick_allocates_nothing() {
         &node,
         &learned,
         node_ball,
-        LastLayerSettings {
-            value_gain: 1.0,
-            infeasible: InfeasiblePolicy::Priority,
-        },
+        LastLayerSettings::default()
+            .with_value_gain(1.0)
+            .with_infeasible(InfeasiblePolicy::Priority),
     )
     .unwrap();
     assert_eq!(
@@ -263,13 +263,11 @@ fn every_value_function_and_filter_tick_allocates_nothing() {
     let ball3 = Ball::new(Vector3::new(1.0, -0.5, 0.4), 0.5).unwrap();
     let closed3 = ClosedFormValue::new(&ds3, ball3, ClosedFormSettings::default()).unwrap();
     let rollout3 = RolloutValue::new(&ds3, ball3, RolloutSettings::default()).unwrap();
-    let stacked3 = StackedFilter::new(&ds3, &closed3, ball3, STACKED).unwrap();
+    let stacked3 = StackedFilter::new(&ds3, &closed3, ball3, stacked_settings()).unwrap();
     let modulation3 = ModulationFilter::new(
         &ds3,
         vec![ball3],
-        ModulationSettings {
-            tail_effect: TailEffect::Present,
-        },
+        ModulationSettings::default().with_tail_effect(TailEffect::Present),
     )
     .unwrap();
     let xs3 = sphere_states(64, 5);
@@ -310,10 +308,10 @@ fn the_filters_keep_their_barriers_in_3d() {
     let ball = Ball::new(Vector3::new(1.0, -0.5, 0.4), 0.8).unwrap();
     let closed = ClosedFormValue::new(&ds, ball, ClosedFormSettings::default()).unwrap();
     let rollout = RolloutValue::new(&ds, ball, RolloutSettings::default()).unwrap();
-    let cbf_v = CbfOnV::new(&ds, &closed, ball, CBF_V).unwrap();
-    let cbf_h = CbfOnH::new(&ds, ball, CBF_H).unwrap();
-    let stacked = StackedFilter::new(&ds, &rollout, ball, STACKED).unwrap();
-    let slack = LyapunovSlackFilter::new(&ds, &closed, ball, SLACK).unwrap();
+    let cbf_v = CbfOnV::new(&ds, &closed, ball, cbf_v_settings()).unwrap();
+    let cbf_h = CbfOnH::new(&ds, ball, cbf_h_settings()).unwrap();
+    let stacked = StackedFilter::new(&ds, &rollout, ball, stacked_settings()).unwrap();
+    let slack = LyapunovSlackFilter::new(&ds, &closed, ball, slack_settings()).unwrap();
     let (mut unsafe_states, mut passthrough, mut corrected) = (0, 0, 0);
     for x in sphere_states(600, 17) {
         let v = closed.evaluate(&x).unwrap();
@@ -330,7 +328,12 @@ fn the_filters_keep_their_barriers_in_3d() {
         unsafe_states += usize::from(v.value < 0.0);
 
         let tick = cbf_v.filter(&x).unwrap();
-        assert!(holds(v.value, &v.gradient, &tick.command, CBF_V.value_gain));
+        assert!(holds(
+            v.value,
+            &v.gradient,
+            &tick.command,
+            cbf_v_settings().value_gain
+        ));
         // Nominally safe with the row already satisfied: unchanged, bit for bit.
         if v.gradient.dot(&f) + v.value >= 0.0 {
             assert_eq!(tick.status, FilterStatus::Passthrough);
@@ -345,7 +348,7 @@ fn the_filters_keep_their_barriers_in_3d() {
             h.value,
             &h.gradient,
             &tick.command,
-            CBF_H.safety_gain
+            cbf_h_settings().safety_gain
         ));
 
         let tick = stacked.filter(&x).unwrap();
@@ -355,13 +358,13 @@ fn the_filters_keep_their_barriers_in_3d() {
                     h.value,
                     &h.gradient,
                     &tick.command,
-                    STACKED.safety_gain
+                    stacked_settings().safety_gain
                 ));
                 assert!(holds(
                     r.value,
                     &r.gradient,
                     &tick.command,
-                    STACKED.value_gain
+                    stacked_settings().value_gain
                 ));
             }
             // The priority fallback keeps the h row.
@@ -370,12 +373,17 @@ fn the_filters_keep_their_barriers_in_3d() {
                     h.value,
                     &h.gradient,
                     &tick.command,
-                    STACKED.safety_gain
+                    stacked_settings().safety_gain
                 ))
             }
         }
         let tick = slack.filter(&x).unwrap();
-        assert!(holds(v.value, &v.gradient, &tick.command, SLACK.value_gain));
+        assert!(holds(
+            v.value,
+            &v.gradient,
+            &tick.command,
+            slack_settings().value_gain
+        ));
         assert!(tick.slack >= -1e-12);
     }
     assert!(
@@ -400,9 +408,7 @@ fn modulation_reshapes_the_flow_in_any_dimension() {
     let filter = ModulationFilter::new(
         &ds,
         vec![ball],
-        ModulationSettings {
-            tail_effect: TailEffect::Present,
-        },
+        ModulationSettings::default().with_tail_effect(TailEffect::Present),
     )
     .unwrap();
     let mut rng = SmallRng::seed_from_u64(10);
@@ -565,24 +571,24 @@ proptest! {
         match target {
             // NaN in h or grad h (and in Gamma for modulation).
             0 => {
-                results.push(("stacked", StackedFilter::new(&ds, &closed, &faulty_h, STACKED).unwrap().filter(&x)));
-                results.push(("CBF on h", CbfOnH::new(&ds, &faulty_h, CBF_H).unwrap().filter(&x)));
-                results.push(("modulation", ModulationFilter::new(&ds, vec![&faulty_h], ModulationSettings { tail_effect: TailEffect::Present }).unwrap().filter(&x)));
+                results.push(("stacked", StackedFilter::new(&ds, &closed, &faulty_h, stacked_settings()).unwrap().filter(&x)));
+                results.push(("CBF on h", CbfOnH::new(&ds, &faulty_h, cbf_h_settings()).unwrap().filter(&x)));
+                results.push(("modulation", ModulationFilter::new(&ds, vec![&faulty_h], ModulationSettings::default().with_tail_effect(TailEffect::Present)).unwrap().filter(&x)));
             }
             // NaN in V or grad V.
             1 => {
-                results.push(("stacked", StackedFilter::new(&ds, &faulty_v, ball, STACKED).unwrap().filter(&x)));
-                results.push(("CBF on V", CbfOnV::new(&ds, &faulty_v, ball, CBF_V).unwrap().filter(&x)));
-                results.push(("slack", LyapunovSlackFilter::new(&ds, &faulty_v, ball, SLACK).unwrap().filter(&x)));
+                results.push(("stacked", StackedFilter::new(&ds, &faulty_v, ball, stacked_settings()).unwrap().filter(&x)));
+                results.push(("CBF on V", CbfOnV::new(&ds, &faulty_v, ball, cbf_v_settings()).unwrap().filter(&x)));
+                results.push(("slack", LyapunovSlackFilter::new(&ds, &faulty_v, ball, slack_settings()).unwrap().filter(&x)));
             }
             // NaN in f.
             _ => {
                 results.push(("nominal", Nominal::new(&faulty_f, ball).filter(&x)));
-                results.push(("stacked", StackedFilter::new(&faulty_f, &closed, ball, STACKED).unwrap().filter(&x)));
-                results.push(("CBF on V", CbfOnV::new(&faulty_f, &closed, ball, CBF_V).unwrap().filter(&x)));
-                results.push(("CBF on h", CbfOnH::new(&faulty_f, ball, CBF_H).unwrap().filter(&x)));
-                results.push(("slack", LyapunovSlackFilter::new(&faulty_f, &closed, ball, SLACK).unwrap().filter(&x)));
-                results.push(("modulation", ModulationFilter::new(&faulty_f, vec![ball], ModulationSettings { tail_effect: TailEffect::Removed }).unwrap().filter(&x)));
+                results.push(("stacked", StackedFilter::new(&faulty_f, &closed, ball, stacked_settings()).unwrap().filter(&x)));
+                results.push(("CBF on V", CbfOnV::new(&faulty_f, &closed, ball, cbf_v_settings()).unwrap().filter(&x)));
+                results.push(("CBF on h", CbfOnH::new(&faulty_f, ball, cbf_h_settings()).unwrap().filter(&x)));
+                results.push(("slack", LyapunovSlackFilter::new(&faulty_f, &closed, ball, slack_settings()).unwrap().filter(&x)));
+                results.push(("modulation", ModulationFilter::new(&faulty_f, vec![ball], ModulationSettings::default().with_tail_effect(TailEffect::Removed)).unwrap().filter(&x)));
             }
         }
         for (name, r) in &results {

@@ -145,11 +145,12 @@ fn every_escape_tick_keeps_every_h_row_and_safe_states_pass_through() {
     let settings = BarrierSettings::default();
     let (mut escapes, mut passed, mut headed) = (0, 0, 0);
     for _ in 0..30 {
-        let ds = SpiralDs::new(SpiralSettings {
-            decay_rate: rng.random_range(0.2..1.0),
-            angular_rate: rng.random_range(-3.0..3.0),
-            attractor: Vector2::zeros(),
-        })
+        let ds = SpiralDs::new(
+            SpiralSettings::default()
+                .with_decay_rate(rng.random_range(0.2..1.0))
+                .with_angular_rate(rng.random_range(-3.0..3.0))
+                .with_attractor(Vector2::zeros()),
+        )
         .unwrap();
         let balls: Vec<Ball<2>> = (0..3)
             .map(|_| {
@@ -216,43 +217,19 @@ fn bad_escape_settings_are_typed_errors() {
     let with = |escape: Escape| {
         BarrierFilter::new(
             vec![&v[0]],
-            BarrierSettings {
-                recovery: Recovery::Escape(escape),
-                ..BarrierSettings::default()
-            },
+            BarrierSettings::default().with_recovery(Recovery::Escape(escape)),
         )
         .err()
     };
     let d = Escape::default();
     for (escape, what) in [
         (
-            Escape {
-                clearance: 0.005,
-                ..d
-            },
+            d.with_clearance(0.005),
             "escape clearance minus safety margin",
         ),
-        (
-            Escape {
-                clearance: f64::NAN,
-                ..d
-            },
-            "escape clearance",
-        ),
-        (
-            Escape {
-                max_speed: 0.0,
-                ..d
-            },
-            "escape speed",
-        ),
-        (
-            Escape {
-                max_speed: f64::INFINITY,
-                ..d
-            },
-            "escape speed",
-        ),
+        (d.with_clearance(f64::NAN), "escape clearance"),
+        (d.with_max_speed(0.0), "escape speed"),
+        (d.with_max_speed(f64::INFINITY), "escape speed"),
     ] {
         let e = with(escape).expect(what);
         assert!(e.to_string().contains(what), "{e} should name {what}");
@@ -260,10 +237,7 @@ fn bad_escape_settings_are_typed_errors() {
     // A gain so large that alpha_h h overflows the escape's rows: an error, never a tick.
     let huge = BarrierFilter::new(
         vec![&v[0]],
-        BarrierSettings {
-            safety_gain: f64::MAX,
-            ..BarrierSettings::default()
-        },
+        BarrierSettings::default().with_safety_gain(f64::MAX),
     )
     .unwrap();
     let x = Vector2::new(4.0, 0.0);

@@ -13,11 +13,12 @@ use safety_qp::{
 };
 
 fn spiral() -> SpiralDs {
-    SpiralDs::new(SpiralSettings {
-        decay_rate: 0.5,
-        angular_rate: 2.0,
-        attractor: Vector2::zeros(),
-    })
+    SpiralDs::new(
+        SpiralSettings::default()
+            .with_decay_rate(0.5)
+            .with_angular_rate(2.0)
+            .with_attractor(Vector2::zeros()),
+    )
     .unwrap()
 }
 
@@ -31,11 +32,12 @@ fn value() -> Value {
     ClosedFormValue::new(spiral(), ball(), ClosedFormSettings::default()).unwrap()
 }
 
-const STACKED: StackedSettings = StackedSettings {
-    value_gain: 1.0,
-    safety_gain: 2.0,
-    infeasible: InfeasiblePolicy::Priority,
-};
+fn stacked_settings() -> StackedSettings {
+    StackedSettings::default()
+        .with_value_gain(1.0)
+        .with_safety_gain(2.0)
+        .with_infeasible(InfeasiblePolicy::Priority)
+}
 
 proptest! {
     #![proptest_config(ProptestConfig { cases: 500, ..ProptestConfig::default() })]
@@ -50,7 +52,7 @@ proptest! {
         let v_rate = |cmd: &Vector2<f64>, gain: f64| vs.gradient.dot(cmd) + gain * vs.value;
         let h_rate = |cmd: &Vector2<f64>, gain: f64| hs.gradient.dot(cmd) + gain * hs.value;
 
-        let stacked = StackedFilter::new(&ds, &v, h, STACKED).unwrap().filter(&x).unwrap();
+        let stacked = StackedFilter::new(&ds, &v, h, stacked_settings()).unwrap().filter(&x).unwrap();
         match stacked.status {
             FilterStatus::Passthrough | FilterStatus::Corrected => {
                 prop_assert!(v_rate(&stacked.command, 1.0) >= -tol);
@@ -63,7 +65,7 @@ proptest! {
             prop_assert_eq!(stacked.command, ds.velocity(&x));
         }
 
-        let on_v = CbfOnV::new(&ds, &v, h, CbfOnVSettings { value_gain: 1.0, infeasible: InfeasiblePolicy::Priority }).unwrap();
+        let on_v = CbfOnV::new(&ds, &v, h, CbfOnVSettings::default().with_value_gain(1.0).with_infeasible(InfeasiblePolicy::Priority)).unwrap();
         let out = on_v.filter(&x).unwrap();
         let infeasible = matches!(out.status, FilterStatus::Infeasible { .. });
         prop_assert!(v_rate(&out.command, 1.0) >= -tol || infeasible, "CBF-on-V violated");
@@ -73,12 +75,10 @@ proptest! {
             prop_assert_eq!(out.command, ds.velocity(&x));
         }
 
-        let on_h = CbfOnH::new(&ds, h, CbfOnHSettings { safety_gain: 2.0 }).unwrap().filter(&x).unwrap();
+        let on_h = CbfOnH::new(&ds, h, CbfOnHSettings::default().with_safety_gain(2.0)).unwrap().filter(&x).unwrap();
         prop_assert!(h_rate(&on_h.command, 2.0) >= -tol);
 
-        let lyap = LyapunovSlackFilter::new(&ds, &v, h, LyapunovSlackSettings {
-            value_gain: 1.0, lyapunov_gain: 0.5, slack_weight: 10.0, infeasible: InfeasiblePolicy::Priority,
-        }).unwrap().filter(&x).unwrap();
+        let lyap = LyapunovSlackFilter::new(&ds, &v, h, LyapunovSlackSettings::default().with_value_gain(1.0).with_lyapunov_gain(0.5).with_slack_weight(10.0).with_infeasible(InfeasiblePolicy::Priority)).unwrap().filter(&x).unwrap();
         let infeasible = matches!(lyap.status, FilterStatus::Infeasible { .. });
         prop_assert!(v_rate(&lyap.command, 1.0) >= -tol || infeasible, "Lyapunov-slack CBF violated");
         let cert = ds.certificate();
@@ -90,17 +90,16 @@ proptest! {
 #[test]
 fn a_filter_tick_does_not_allocate() {
     let (ds, v, h) = (spiral(), value(), ball());
-    let stacked = StackedFilter::new(&ds, &v, h, STACKED).unwrap();
+    let stacked = StackedFilter::new(&ds, &v, h, stacked_settings()).unwrap();
     let lyap = LyapunovSlackFilter::new(
         &ds,
         &v,
         h,
-        LyapunovSlackSettings {
-            value_gain: 1.0,
-            lyapunov_gain: 0.5,
-            slack_weight: 10.0,
-            infeasible: InfeasiblePolicy::Priority,
-        },
+        LyapunovSlackSettings::default()
+            .with_value_gain(1.0)
+            .with_lyapunov_gain(0.5)
+            .with_slack_weight(10.0)
+            .with_infeasible(InfeasiblePolicy::Priority),
     )
     .unwrap();
     for x in [
@@ -122,7 +121,7 @@ fn head_on_stall_point_is_infeasible_for_v_alone_but_the_stack_escapes() {
     let h = Ball::new(Vector2::new(2.0, 0.0), 0.5).unwrap();
     let v = ClosedFormValue::new(&ds, h, ClosedFormSettings::default()).unwrap();
     let x = Vector2::new(2.5, 0.0);
-    let on_h = CbfOnH::new(&ds, h, CbfOnHSettings { safety_gain: 1.0 })
+    let on_h = CbfOnH::new(&ds, h, CbfOnHSettings::default().with_safety_gain(1.0))
         .unwrap()
         .filter(&x)
         .unwrap();
@@ -131,11 +130,10 @@ fn head_on_stall_point_is_infeasible_for_v_alone_but_the_stack_escapes() {
         &ds,
         &v,
         h,
-        StackedSettings {
-            value_gain: 1.0,
-            safety_gain: 1.0,
-            infeasible: InfeasiblePolicy::Priority,
-        },
+        StackedSettings::default()
+            .with_value_gain(1.0)
+            .with_safety_gain(1.0)
+            .with_infeasible(InfeasiblePolicy::Priority),
     )
     .unwrap()
     .filter(&x)
@@ -151,10 +149,11 @@ fn head_on_stall_point_is_infeasible_for_v_alone_but_the_stack_escapes() {
 #[test]
 fn constructors_and_ticks_reject_bad_input() {
     let (ds, v, h) = (spiral(), value(), ball());
-    let bad = |value_gain: f64, safety_gain: f64| StackedSettings {
-        value_gain,
-        safety_gain,
-        infeasible: InfeasiblePolicy::Stop,
+    let bad = |value_gain: f64, safety_gain: f64| {
+        StackedSettings::default()
+            .with_value_gain(value_gain)
+            .with_safety_gain(safety_gain)
+            .with_infeasible(InfeasiblePolicy::Stop)
     };
     assert!(matches!(
         StackedFilter::new(&ds, &v, h, bad(0.0, 1.0)),
@@ -169,15 +168,14 @@ fn constructors_and_ticks_reject_bad_input() {
             &ds,
             &v,
             h,
-            CbfOnVSettings {
-                value_gain: -1.0,
-                infeasible: InfeasiblePolicy::Stop
-            }
+            CbfOnVSettings::default()
+                .with_value_gain(-1.0)
+                .with_infeasible(InfeasiblePolicy::Stop)
         ),
         Err(Error::NotPositive { .. })
     ));
     assert!(matches!(
-        CbfOnH::new(&ds, h, CbfOnHSettings { safety_gain: 0.0 }),
+        CbfOnH::new(&ds, h, CbfOnHSettings::default().with_safety_gain(0.0)),
         Err(Error::NotPositive { .. })
     ));
     assert!(matches!(
@@ -185,12 +183,11 @@ fn constructors_and_ticks_reject_bad_input() {
             &ds,
             &v,
             h,
-            LyapunovSlackSettings {
-                value_gain: 1.0,
-                lyapunov_gain: 1.0,
-                slack_weight: 0.0,
-                infeasible: InfeasiblePolicy::Stop
-            }
+            LyapunovSlackSettings::default()
+                .with_value_gain(1.0)
+                .with_lyapunov_gain(1.0)
+                .with_slack_weight(0.0)
+                .with_infeasible(InfeasiblePolicy::Stop)
         ),
         Err(Error::NotPositive { .. })
     ));

@@ -56,10 +56,11 @@ impl ValueFunction<2> for Distance {
     }
 }
 
-const SETTINGS: LastLayerSettings = LastLayerSettings {
-    value_gain: 1.0,
-    infeasible: InfeasiblePolicy::Priority,
-};
+fn last_layer_settings() -> LastLayerSettings {
+    LastLayerSettings::default()
+        .with_value_gain(1.0)
+        .with_infeasible(InfeasiblePolicy::Priority)
+}
 
 fn states(n: usize) -> Vec<Vector2<f64>> {
     let mut rng = SmallRng::seed_from_u64(17);
@@ -83,7 +84,7 @@ fn without_the_cbf_row_the_projection_is_the_stable_node() {
         radius: 0.0,
         scale: 1e-3,
     };
-    let filter = LastLayerFilter::new(&ds, &safe, ball, SETTINGS).unwrap();
+    let filter = LastLayerFilter::new(&ds, &safe, ball, last_layer_settings()).unwrap();
     let mut projected = 0;
     for x in states(2000) {
         let tick = filter.filter(&x).unwrap();
@@ -111,7 +112,7 @@ fn weight_space_projection_equals_the_velocity_space_qp() {
         radius: 0.012,
         scale: 1.0,
     };
-    let filter = LastLayerFilter::new(&ds, &value, ball, SETTINGS).unwrap();
+    let filter = LastLayerFilter::new(&ds, &value, ball, last_layer_settings()).unwrap();
     let (mut corrected, mut infeasible) = (0, 0);
     let c = ds.certificate();
     for x in states(2000) {
@@ -176,7 +177,7 @@ fn conflicting_rows_keep_node_cbf() {
         scale: 10.0,
     };
     let ball = Ball::new(Vector2::new(0.009, -0.0195), 0.0025).unwrap();
-    let filter = LastLayerFilter::new(&ds, &value, ball, SETTINGS).unwrap();
+    let filter = LastLayerFilter::new(&ds, &value, ball, last_layer_settings()).unwrap();
     let mut conflicts = 0;
     for x in states(400) {
         let tick = filter.filter(&x).unwrap();
@@ -196,16 +197,15 @@ fn neural_ode_filter_ticks_do_not_allocate() {
     let ds = node();
     let value = learned();
     let ball = Ball::new(Vector2::new(0.009, -0.0195), 0.0025).unwrap();
-    let last_layer = LastLayerFilter::new(&ds, &value, ball, SETTINGS).unwrap();
+    let last_layer = LastLayerFilter::new(&ds, &value, ball, last_layer_settings()).unwrap();
     let stacked = StackedFilter::new(
         &ds,
         &value,
         ball,
-        StackedSettings {
-            value_gain: 1.0,
-            safety_gain: 1.0,
-            infeasible: InfeasiblePolicy::Priority,
-        },
+        StackedSettings::default()
+            .with_value_gain(1.0)
+            .with_safety_gain(1.0)
+            .with_infeasible(InfeasiblePolicy::Priority),
     )
     .unwrap();
     let xs = states(200);

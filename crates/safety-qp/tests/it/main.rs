@@ -9,5 +9,6 @@ mod clarabel;
 mod control_path;
 mod escape;
 mod filters;
+mod forwarding;
 mod last_layer;
 mod modulation;

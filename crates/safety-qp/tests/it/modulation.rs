@@ -55,7 +55,7 @@ fn modulated_velocity_matches_reference_library() {
         (TailEffect::Removed, "False"),
         (TailEffect::Present, "True"),
     ] {
-        let settings = ModulationSettings { tail_effect: tail };
+        let settings = ModulationSettings::default().with_tail_effect(tail);
         let c = ModulationFilter::new(ds.clone(), vec![circle], settings).unwrap();
         n += check(&c, &f["points"][format!("circle_tail_effect_{name}")]);
         let s = ModulationFilter::new(ds.clone(), vec![star], settings).unwrap();
@@ -75,9 +75,12 @@ fn modulation_keeps_the_boundary_impermeable_with_several_obstacles() {
         TailEffect::Removed,
         TailEffect::Unmodulated,
     ] {
-        let filter =
-            ModulationFilter::new(ds.clone(), vec![a, b], ModulationSettings { tail_effect })
-                .unwrap();
+        let filter = ModulationFilter::new(
+            ds.clone(),
+            vec![a, b],
+            ModulationSettings::default().with_tail_effect(tail_effect),
+        )
+        .unwrap();
         for k in 0..72 {
             let phi = k as f64 * std::f64::consts::TAU / 72.0;
             let dir = Vector2::new(phi.cos(), phi.sin());
@@ -96,9 +99,7 @@ fn modulation_keeps_the_boundary_impermeable_with_several_obstacles() {
         ModulationFilter::<_, Ball<2>>::new(
             ds.clone(),
             vec![],
-            ModulationSettings {
-                tail_effect: TailEffect::Present
-            }
+            ModulationSettings::default().with_tail_effect(TailEffect::Present)
         ),
         Err(safety_qp::Error::NoObstacle)
     ));
@@ -115,7 +116,7 @@ fn unmodulated_or_full<O>(
 where
     O: geometry::ModulationGeometry<2> + geometry::SafetyFunction<2> + Copy,
 {
-    let settings = |tail_effect| ModulationSettings { tail_effect };
+    let settings = |tail_effect| ModulationSettings::default().with_tail_effect(tail_effect);
     let paper = ModulationFilter::new(
         ds.clone(),
         vec![obstacle],
@@ -198,11 +199,15 @@ fn unmodulated_variant_counts_a_tangential_flow_as_moving_away() {
     let circle = Ball::new(Vector2::zeros(), 1.0).unwrap();
     let x = Vector2::new(0.0, 2.0);
     let command = |tail_effect| {
-        ModulationFilter::new(ds.clone(), vec![circle], ModulationSettings { tail_effect })
-            .unwrap()
-            .filter(&x)
-            .unwrap()
-            .command
+        ModulationFilter::new(
+            ds.clone(),
+            vec![circle],
+            ModulationSettings::default().with_tail_effect(tail_effect),
+        )
+        .unwrap()
+        .filter(&x)
+        .unwrap()
+        .command
     };
     assert_eq!(command(TailEffect::Unmodulated), Vector2::new(3.0, 0.0));
     // Gamma = 2: tangential eigenvalue 1 + 1/2.
