@@ -72,4 +72,27 @@ pub enum Error {
         /// The path looked for.
         path: PathBuf,
     },
+    /// A model file declares sizes that its arrays do not have (e.g. `Mu` given as M x K where the
+    /// declared `K` and `M` make it K x M).
+    #[error("{file}: field {field} has shape {found:?}, but the declared sizes make it {declared:?} (or flat with as many entries)")]
+    ShapeMismatch {
+        /// The file.
+        file: String,
+        /// The field.
+        field: &'static str,
+        /// The shape the declared sizes give.
+        declared: Vec<usize>,
+        /// The shape of the array in the file.
+        found: Vec<usize>,
+    },
+    /// A model file's declared state dimension is not the one asked for.
+    #[error("{file} declares a {declared}-D model, a {expected}-D one was asked for")]
+    DimensionMismatch {
+        /// The file.
+        file: String,
+        /// The declared dimension (`M`).
+        declared: usize,
+        /// The dimension asked for.
+        expected: usize,
+    },
 }

@@ -7,6 +7,9 @@
 //!   (9, 1000, 7) with position (cm, as the source's values suggest) and a scalar-first unit
 //!   quaternion: [`load_clfd`] returns metres and unit quaternions.
 //!
+//! - Models of the public Python `lpvds` package (JSON): [`parse_lpvds_json`] reads the arrays
+//!   in the layout the declared sizes `K` and `M` give (never guessed from the arrays' shapes).
+//!
 //! Neither dataset may be redistributed, so nothing is bundled: a [`Source`] finds a file in a
 //! local folder (`--data-dir` or `DSREACH_DATA_DIR`, laid out as `<dir>/lasa/<Shape>.mat` and
 //! `<dir>/clfd/<task>.npy`), else in the cache (`DSREACH_CACHE_DIR`, else `$XDG_CACHE_HOME/dsreach`
@@ -39,6 +42,7 @@ mod checksums;
 mod clfd;
 mod error;
 mod lasa;
+mod lpvds;
 mod mat5;
 mod npy;
 mod source;
@@ -51,5 +55,6 @@ pub const MAX_FILE_BYTES: usize = 64 * 1024 * 1024;
 pub use clfd::{load_clfd, parse_clfd, PoseDemonstration, CLFD_TASKS, CLFD_UNIT};
 pub use error::Error;
 pub use lasa::{load_lasa, parse_lasa, Demonstration, LasaShape, LASA_SHAPES, LASA_UNIT};
+pub use lpvds::{load_lpvds_json, parse_lpvds_json, LpvdsModel};
 pub use mat5::MAX_DECOMPRESSED_BYTES;
 pub use source::{Checksum, Dataset, Provenance, Source};

@@ -221,7 +221,7 @@ impl Source {
 
 /// Reads a file of at most [`MAX_FILE_BYTES`] (reading one byte past the limit at most, so a
 /// file that grows while read is caught too).
-fn read(path: &Path) -> Result<Vec<u8>, Error> {
+pub(crate) fn read(path: &Path) -> Result<Vec<u8>, Error> {
     let io = |source| Error::Io {
         path: path.to_path_buf(),
         source,

@@ -241,3 +241,4 @@ fn first_use_download_from_a_loopback_server_then_the_cache() {
     );
 }
 mod bad_input;
+mod lpvds;
