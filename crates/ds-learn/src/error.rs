@@ -45,11 +45,28 @@ pub enum Error {
     /// The learned model (LPV-DS certificate, network shapes) failed its check; it is never returned.
     #[error("the learned model failed its check: {0}")]
     Uncertified(ds_models::Error),
-    /// A model file could not be read.
-    #[error("model JSON: {0}")]
-    Json(String),
-    /// The dimension is not supported by this learner.
-    #[error("the LPV-DS learner supports 2-D states (the stability LMIs are second-order cones there), found {found}-D")]
+    /// A convex step's result, checked after the solve (the solver's status is not trusted), is
+    /// not strictly positive definite where it must be: P, or M_k = -(A_k^T P + P A_k). Its
+    /// smallest eigenvalue must exceed a bound on the rounding of the computed eigenvalues
+    /// (`floor`, 64 N eps ||M||_F, or more where M was formed from A_k and P), so that a positive
+    /// result is positive in exact arithmetic too.
+    #[error("{step}: {what} {index} is not strictly positive definite after the solve (smallest eigenvalue {min_eigenvalue:e}, must exceed {floor:e})")]
+    NotDefinite {
+        /// "P-step", "A-step" or "common Lyapunov".
+        step: &'static str,
+        /// "P", "the given P" (an input of the A-step) or "-(A_k^T P + P A_k) of component".
+        what: &'static str,
+        /// The component k (0 for P).
+        index: usize,
+        /// The smallest computed eigenvalue.
+        min_eigenvalue: f64,
+        /// The rounding floor it must exceed.
+        floor: f64,
+    },
+    /// The state dimension is not supported: LPV-DS learning takes 1 to
+    /// [`crate::MAX_DIMENSION`] dimensions, and 3 or more only with the `sdp` feature (the
+    /// stability LMIs are semidefinite constraints there; 2-D ones are second-order cones).
+    #[error("{found}-D LPV-DS learning is not supported: 1 to 6 dimensions, 3 or more only with ds-learn's `sdp` feature (Clarabel's PSD cones on the system OpenBLAS)")]
     UnsupportedDimension {
         /// The dimension given.
         found: usize,
@@ -117,8 +134,8 @@ pub enum Error {
         sample: usize,
         /// "position" or "velocity".
         quantity: &'static str,
-        /// The sample's value.
-        value: [f64; 2],
+        /// The sample's value (N entries).
+        value: Vec<f64>,
     },
     /// An element of a data set (not a demonstration) is NaN or infinite.
     #[error("{what} {index} is not finite")]
@@ -146,8 +163,8 @@ pub enum Error {
     ModelNotFinite {
         /// Index of the demonstration.
         demonstration: usize,
-        /// The state.
-        state: [f64; 2],
+        /// The state (N entries).
+        state: Vec<f64>,
         /// Where: "a demonstration sample" or "the reproduction".
         during: &'static str,
     },
@@ -157,8 +174,8 @@ pub enum Error {
     ReproductionNotFinite {
         /// The RK4 step.
         step: usize,
-        /// The state reached.
-        state: [f64; 2],
+        /// The state reached (N entries).
+        state: Vec<f64>,
     },
     /// A computation's finite input overflows f64 on the way (a sum, a product, the data of a
     /// convex step): the values are too large.

@@ -2,14 +2,15 @@
 //! the demonstration points, RMSE after resampling demonstration and reproduction by arc length,
 //! DTW distance, and convergence from every demonstration start.
 //!
-//! Every function checks its input (sizes, finiteness, the documented maxima below) and returns a
+//! Every function takes states of any dimension N (2 for LASA, 3 for CLFD positions) and
+//! checks its input (sizes, finiteness, the documented maxima below) and returns a
 //! typed error rather than a panic, an unbounded allocation or a NaN metric.
 
 use crate::error::{check_count, check_non_negative, check_positive};
 use crate::lpv::check_demonstrations;
 use crate::{Error, Trajectory};
 use ds_models::DynamicalSystem;
-use nalgebra::Vector2;
+use nalgebra::SVector;
 
 /// Number of arc-length samples compared.
 pub const RESAMPLE: usize = 200;
@@ -39,12 +40,15 @@ pub struct Evaluation {
     pub worst_final_distance: f64,
 }
 
-fn finite(x: &Vector2<f64>) -> bool {
+fn finite<const N: usize>(x: &SVector<f64, N>) -> bool {
     x.iter().all(|c| c.is_finite())
 }
 
 /// The first non-finite point of a list, as [`Error::NonFiniteData`].
-fn check_points(what: &'static str, points: &[Vector2<f64>]) -> Result<(), Error> {
+fn check_points<const N: usize>(
+    what: &'static str,
+    points: &[SVector<f64, N>],
+) -> Result<(), Error> {
     match points.iter().position(|p| !finite(p)) {
         Some(index) => Err(Error::NonFiniteData { what, index }),
         None => Ok(()),
@@ -55,12 +59,12 @@ fn check_points(what: &'static str, points: &[Vector2<f64>]) -> Result<(), Error
 /// (at most [`MAX_REPRODUCTION_STEPS`]); returns the `steps + 1` states. A state that leaves the
 /// finite numbers (the model's velocity overflowing or NaN) is
 /// [`Error::ReproductionNotFinite`].
-pub fn reproduce<D: DynamicalSystem<2> + ?Sized>(
+pub fn reproduce<D: DynamicalSystem<N> + ?Sized, const N: usize>(
     ds: &D,
-    start: Vector2<f64>,
+    start: SVector<f64, N>,
     dt: f64,
     steps: usize,
-) -> Result<Vec<Vector2<f64>>, Error> {
+) -> Result<Vec<SVector<f64, N>>, Error> {
     if !finite(&start) {
         return Err(Error::NotFinite {
             what: "reproduction start",
@@ -80,7 +84,7 @@ pub fn reproduce<D: DynamicalSystem<2> + ?Sized>(
         if !finite(&x) {
             return Err(Error::ReproductionNotFinite {
                 step,
-                state: [x.x, x.y],
+                state: x.iter().copied().collect(),
             });
         }
         out.push(x);
@@ -90,7 +94,10 @@ pub fn reproduce<D: DynamicalSystem<2> + ?Sized>(
 
 /// `m` points (2 to [`MAX_RESAMPLE`]) equally spaced in arc length along the polyline `path`
 /// (at least one point, all finite). A path whose length overflows f64 is [`Error::Overflow`].
-pub fn resample_by_arc_length(path: &[Vector2<f64>], m: usize) -> Result<Vec<Vector2<f64>>, Error> {
+pub fn resample_by_arc_length<const N: usize>(
+    path: &[SVector<f64, N>],
+    m: usize,
+) -> Result<Vec<SVector<f64, N>>, Error> {
     check_count("resampled points", m, 2, MAX_RESAMPLE)?;
     if path.is_empty() {
         return Err(Error::TooFewSamples {
@@ -135,7 +142,7 @@ pub fn resample_by_arc_length(path: &[Vector2<f64>], m: usize) -> Result<Vec<Vec
 
 /// Root mean square of the pointwise distances of two equally long, non-empty, finite point
 /// lists.
-pub fn rmse(a: &[Vector2<f64>], b: &[Vector2<f64>]) -> Result<f64, Error> {
+pub fn rmse<const N: usize>(a: &[SVector<f64, N>], b: &[SVector<f64, N>]) -> Result<f64, Error> {
     if a.len() != b.len() {
         return Err(Error::SizeMismatch {
             what: "RMSE point lists (equal lengths)",
@@ -168,7 +175,7 @@ pub fn rmse(a: &[Vector2<f64>], b: &[Vector2<f64>]) -> Result<f64, Error> {
 
 /// Dynamic time warping with the Euclidean cost, normalised by the length of the warping path:
 /// two non-empty, finite point lists with at most [`MAX_DTW_CELLS`] pairs.
-pub fn dtw(a: &[Vector2<f64>], b: &[Vector2<f64>]) -> Result<f64, Error> {
+pub fn dtw<const N: usize>(a: &[SVector<f64, N>], b: &[SVector<f64, N>]) -> Result<f64, Error> {
     let (n, m) = (a.len(), b.len());
     if n == 0 || m == 0 {
         return Err(Error::TooFewSamples {
@@ -216,9 +223,9 @@ pub fn dtw(a: &[Vector2<f64>], b: &[Vector2<f64>]) -> Result<f64, Error> {
 /// least two samples each; finite, naming the demonstration and sample). A model velocity that
 /// is not finite at a sample or along a reproduction is [`Error::ModelNotFinite`], never a NaN
 /// metric or a "converged" verdict.
-pub fn evaluate<D: DynamicalSystem<2> + ?Sized>(
+pub fn evaluate<D: DynamicalSystem<N> + ?Sized, const N: usize>(
     ds: &D,
-    demonstrations: &[Trajectory],
+    demonstrations: &[Trajectory<N>],
     dt: f64,
     tolerance: f64,
 ) -> Result<Evaluation, Error> {
@@ -254,7 +261,7 @@ pub fn evaluate<D: DynamicalSystem<2> + ?Sized>(
                 let x = d.positions[i];
                 return Err(Error::ModelNotFinite {
                     demonstration: k,
-                    state: [x.x, x.y],
+                    state: x.iter().copied().collect(),
                     during: "a sample",
                 });
             }
@@ -308,6 +315,7 @@ pub fn evaluate<D: DynamicalSystem<2> + ?Sized>(
 mod tests {
     #![allow(clippy::unwrap_used)]
     use super::*;
+    use nalgebra::Vector2;
 
     #[test]
     fn resampling_and_distances_on_known_curves() {
@@ -330,5 +338,47 @@ mod tests {
             .map(|i| Vector2::new((i as f64 * 0.2 - 0.4).sin(), 0.0))
             .collect();
         assert!(dtw(&a, &b).unwrap() < 0.5 * rmse(&a, &b).unwrap());
+    }
+
+    /// The metrics in 3-D: a planar curve embedded in 3-D and rotated keeps its 2-D metrics
+    /// (they depend on distances only), and a helix resampled by arc length has equal steps.
+    #[test]
+    fn the_metrics_in_3d_agree_with_2d_on_an_embedded_curve() {
+        let q = nalgebra::Rotation3::from_euler_angles(0.4, -1.1, 0.7);
+        let offset = nalgebra::Vector3::new(0.3, -0.2, 0.5);
+        let embed = |p: &Vector2<f64>| q * nalgebra::Vector3::new(p.x, p.y, 0.0) + offset;
+        let a: Vec<_> = (0..80)
+            .map(|i| Vector2::new((i as f64 * 0.05).cos(), (i as f64 * 0.11).sin()))
+            .collect();
+        let b: Vec<_> = (0..60)
+            .map(|i| Vector2::new(1.1 * (i as f64 * 0.07).cos(), (i as f64 * 0.13).sin()))
+            .collect();
+        let (a2, b2) = (
+            resample_by_arc_length(&a, 50).unwrap(),
+            resample_by_arc_length(&b, 50).unwrap(),
+        );
+        let a3: Vec<_> = a.iter().map(embed).collect();
+        let b3: Vec<_> = b.iter().map(embed).collect();
+        let (a3, b3) = (
+            resample_by_arc_length(&a3, 50).unwrap(),
+            resample_by_arc_length(&b3, 50).unwrap(),
+        );
+        for (p2, p3) in a2.iter().zip(&a3) {
+            assert!((embed(p2) - p3).norm() < 1e-12);
+        }
+        assert!((rmse(&a2, &b2).unwrap() - rmse(&a3, &b3).unwrap()).abs() < 1e-12);
+        assert!((dtw(&a2, &b2).unwrap() - dtw(&a3, &b3).unwrap()).abs() < 1e-12);
+        let helix: Vec<_> = (0..2000)
+            .map(|i| {
+                let t = i as f64 * 0.01;
+                nalgebra::Vector3::new(t.cos(), t.sin(), 0.5 * t)
+            })
+            .collect();
+        let r = resample_by_arc_length(&helix, 101).unwrap();
+        let steps: Vec<f64> = r.windows(2).map(|w| (w[1] - w[0]).norm()).collect();
+        let mean = steps.iter().sum::<f64>() / steps.len() as f64;
+        assert!(steps.iter().all(|s| (s - mean).abs() < 1e-4 * mean));
+        assert_eq!(r[0], helix[0]);
+        assert!((r[100] - helix[1999]).norm() < 1e-12);
     }
 }

@@ -2,15 +2,20 @@
 //!
 //! The LPV-DS of the paper's Sec. "LPV-DS": [`fit_lpvds`] clusters the demonstrations with a
 //! GMM ([`select_gmm`]: k-means++, EM, K by BIC; deterministic for a seed), finds a Lyapunov matrix
-//! P from the data and then the A_k by least squares under A_k^T P + P A_k <= -eps I, both with
-//! Clarabel's second-order cones (2-D LMIs need no SDP and no BLAS). The result is certified by
-//! `ds_models::LpvDs::new`, and an uncertified model is never returned.
+//! P from the data and then the A_k by least squares under A_k^T P + P A_k <= -eps I. In 2-D both
+//! are Clarabel problems with second-order cones (2-D LMIs need no SDP and no BLAS); in N-D
+//! (N = 3 to [`MAX_DIMENSION`], e.g. a task-space position) they are semidefinite programs on
+//! Clarabel's PSD cones, behind the `sdp` feature (BLAS/LAPACK from the system OpenBLAS, Debian
+//! package `libopenblas-dev`). The result is certified by `ds_models::LpvDs::new`, and an
+//! uncertified model is never returned.
 //!
 //! The diffeomorphic latent-space DS of Sec. "Latent-Space DS": [`fit_latent_ds`] fits the
 //! coupling-layer bijection psi by velocity matching on the same tape as the Neural ODE.
 //!
-//! [`import_lpvds_json`] reads the output of the public Python `lpvds` package; [`evaluation`]
-//! holds the reproduction metrics (velocity error, arc-length RMSE, DTW, convergence).
+//! Models of the public Python `lpvds` package are read by `datasets::parse_lpvds_json` (file
+//! formats are I/O, not this crate's); [`common_lyapunov`] certifies one that comes without P.
+//! [`evaluation`] holds the reproduction metrics (velocity error, arc-length RMSE, DTW,
+//! convergence).
 //! [`ValueTargets`] are the clipped rollout targets of the value network V_theta
 //! ([`fit_value_network`]) and [`ValueAccuracy`] its errors and false-safe states against the
 //! exact V.
@@ -23,7 +28,7 @@
 //! ([`MAX_COMPONENTS`], [`MAX_EM_ITERATIONS`], [`MAX_CANDIDATES`], [`MAX_TRAINING_ITERATIONS`], and
 //! the limits in [`evaluation`]).
 //!
-//! Invariants: no I/O (JSON comes in as text), no clock (callers time the fit), progress through a
+//! Invariants: no I/O (no files, no parsing of file formats), no clock (callers time the fit), progress through a
 //! callback; SI units. Independent candidate fits run on scoped threads, picked in a fixed order.
 //!
 //! # Examples
@@ -57,7 +62,6 @@
 mod error;
 pub mod evaluation;
 mod gmm;
-mod import;
 mod latent;
 mod lpv;
 mod nn;
@@ -70,9 +74,11 @@ mod value_targets;
 
 pub use error::Error;
 pub use gmm::{fit_gmm, select_gmm, Gmm, GmmSettings, MAX_COMPONENTS, MAX_EM_ITERATIONS};
-pub use import::import_lpvds_json;
 pub use latent::{fit_latent_ds, LatentFit, LatentProgress, LatentSettings};
-pub use lpv::{fit_lpvds, ClusterFeatures, LpvFit, LpvSettings, Stage, Trajectory, MAX_CANDIDATES};
+pub use lpv::{
+    fit_lpvds, ClusterFeatures, LpvFit, LpvSettings, Stage, Trajectory, MAX_CANDIDATES,
+    MAX_DIMENSION,
+};
 pub use nn::MAX_TRAINING_ITERATIONS;
 pub use node::{fit_stable_node, NodeFit, NodeProgress, NodeSettings};
 pub use rng::SplitMix64;

@@ -2,28 +2,37 @@
 //! construction): GMM clustering, then the P-step (a Lyapunov matrix from the data), then the
 //! A-step (least squares on the velocities subject to A_k^T P + P A_k <= -eps I). The joint
 //! problem is bilinear in (P, A_k); it is solved in this order, once: P first from the
-//! demonstrations, then the A_k given P.
+//! demonstrations, then the A_k given P. The state has any dimension N from 1 to
+//! [`MAX_DIMENSION`] (a const generic): 2-D LMIs are second-order cones, N >= 3 needs the `sdp`
+//! feature (PSD cones; `crate::stability`).
 
 use crate::error::{check_count, check_positive};
 use crate::gmm::{select_gmm, Gmm, GmmSettings};
 use crate::stability::{lyapunov_from_data, matrices_from_data};
 use crate::Error;
 use ds_models::{LpvDs, LpvDsParameters};
-use nalgebra::{Matrix2, SVector, Vector2, Vector4};
+use nalgebra::{SMatrix, SVector};
 
-/// One demonstration: positions (m) and velocities (m/s), same length.
+/// One demonstration in N dimensions (2 unless given): positions (m) and velocities (m/s), same
+/// length.
 #[derive(Clone, Debug, PartialEq)]
-pub struct Trajectory {
+pub struct Trajectory<const N: usize = 2> {
     /// Positions.
-    pub positions: Vec<Vector2<f64>>,
+    pub positions: Vec<SVector<f64, N>>,
     /// Velocities.
-    pub velocities: Vec<Vector2<f64>>,
+    pub velocities: Vec<SVector<f64, N>>,
 }
+
+/// The largest state dimension [`fit_lpvds`] learns (the clustering's position-direction
+/// features have 2N entries, written out for N = 1 to 6; a task-space position is 3-D).
+pub const MAX_DIMENSION: usize = 6;
 
 /// The check every consumer of demonstrations shares: positions and velocities of equal length
 /// ([`Error::LengthMismatch`]) and every sample finite, also those a stride skips
 /// ([`Error::NonFiniteSample`], naming the demonstration and the sample).
-pub(crate) fn check_demonstrations(demonstrations: &[Trajectory]) -> Result<(), Error> {
+pub(crate) fn check_demonstrations<const N: usize>(
+    demonstrations: &[Trajectory<N>],
+) -> Result<(), Error> {
     for (k, d) in demonstrations.iter().enumerate() {
         if d.positions.len() != d.velocities.len() {
             return Err(Error::LengthMismatch {
@@ -38,7 +47,7 @@ pub(crate) fn check_demonstrations(demonstrations: &[Trajectory]) -> Result<(), 
                     demonstration: k,
                     sample: i,
                     quantity,
-                    value: [values[i].x, values[i].y],
+                    value: values[i].iter().copied().collect(),
                 });
             }
         }
@@ -151,11 +160,11 @@ impl LpvSettings {
     }
 }
 
-/// A learned, certified LPV-DS.
+/// A learned, certified LPV-DS (N-D, 2 unless given).
 #[derive(Clone, Debug)]
-pub struct LpvFit {
+pub struct LpvFit<const N: usize = 2> {
     /// The model (its certificate was checked on construction).
-    pub ds: LpvDs<2>,
+    pub ds: LpvDs<N>,
     /// BIC of every K tried.
     pub bic: Vec<(usize, f64)>,
     /// Samples used.
@@ -179,7 +188,8 @@ pub enum Stage {
     },
 }
 
-/// Learns an LPV-DS converging to `attractor`.
+/// Learns an LPV-DS converging to `attractor` (paper, Sec. "LPV-DS"), in N dimensions (1 to
+/// [`MAX_DIMENSION`]; N >= 3 needs the `sdp` feature, else [`Error::UnsupportedDimension`]).
 ///
 /// The demonstrations are checked first: equal lengths and finite samples (naming the
 /// demonstration and sample), and consistency with convergence to the attractor (each ends within
@@ -187,12 +197,15 @@ pub enum Stage {
 /// [`Error::NotConvergent`]). Then the final sample of each demonstration (LASA's zero-velocity
 /// end point) is dropped for clustering and regression alike, and so is every other sample with
 /// zero velocity, whose direction is undefined (docs/math.md, "LPV-DS learning").
-pub fn fit_lpvds(
-    demonstrations: &[Trajectory],
-    attractor: Vector2<f64>,
+pub fn fit_lpvds<const N: usize>(
+    demonstrations: &[Trajectory<N>],
+    attractor: SVector<f64, N>,
     settings: &LpvSettings,
     progress: &mut dyn FnMut(Stage),
-) -> Result<LpvFit, Error> {
+) -> Result<LpvFit<N>, Error> {
+    if N == 0 || N > MAX_DIMENSION || (N >= 3 && !cfg!(feature = "sdp")) {
+        return Err(Error::UnsupportedDimension { found: N });
+    }
     let candidates = validate(settings)?;
     if !attractor.iter().all(|c| c.is_finite()) {
         return Err(Error::NotFinite { what: "attractor" });
@@ -235,16 +248,16 @@ pub fn fit_lpvds(
             found: x.len(),
         });
     }
-    let xs: Vec<Vector2<f64>> = x.iter().step_by(settings.cluster_stride).copied().collect();
-    let vs: Vec<Vector2<f64>> = v.iter().step_by(settings.cluster_stride).copied().collect();
-    let errors: Vec<Vector2<f64>> = x.iter().map(|p| p - attractor).collect();
-    // The P-step is a linear program with one slack per sample: the clustering subset suffices.
-    let subset_errors: Vec<Vector2<f64>> = xs.iter().map(|p| p - attractor).collect();
+    let xs: Vec<SVector<f64, N>> = x.iter().step_by(settings.cluster_stride).copied().collect();
+    let vs: Vec<SVector<f64, N>> = v.iter().step_by(settings.cluster_stride).copied().collect();
+    let errors: Vec<SVector<f64, N>> = x.iter().map(|p| p - attractor).collect();
+    // The P-step has one slack per sample: the clustering subset suffices.
+    let subset_errors: Vec<SVector<f64, N>> = xs.iter().map(|p| p - attractor).collect();
     let p = lyapunov_from_data(&subset_errors, &vs, settings.lyapunov_margin)?;
     progress(Stage::Lyapunov);
     // The candidate clusterings are independent: fit them on scoped threads (one per candidate)
     // and pick in candidate order, so the result does not depend on scheduling.
-    let fits: Vec<Result<CandidateFit, Error>> = std::thread::scope(|scope| {
+    let fits: Vec<Result<CandidateFit<N>, Error>> = std::thread::scope(|scope| {
         let handles: Vec<_> = candidates
             .iter()
             .map(|&direction_weight| {
@@ -267,7 +280,7 @@ pub fn fit_lpvds(
             })
             .collect()
     });
-    let mut best: Option<(f64, LpvFit)> = None;
+    let mut best: Option<(f64, LpvFit<N>)> = None;
     for fit in fits {
         let (ds, bic, k) = fit?;
         progress(Stage::Clustered { components: k });
@@ -340,32 +353,32 @@ fn validate(settings: &LpvSettings) -> Result<Vec<Option<f64>>, Error> {
 }
 
 /// A candidate's model, its BIC scores and K.
-type CandidateFit = (LpvDs<2>, Vec<(usize, f64)>, usize);
+type CandidateFit<const N: usize> = (LpvDs<N>, Vec<(usize, f64)>, usize);
 
 /// The A-step for a clustering, and the certification of the result.
-fn regress(
-    gmm: Gmm<2>,
-    x: &[Vector2<f64>],
-    v: &[Vector2<f64>],
-    errors: &[Vector2<f64>],
-    attractor: Vector2<f64>,
-    p: &Matrix2<f64>,
+fn regress<const N: usize>(
+    gmm: Gmm<N>,
+    x: &[SVector<f64, N>],
+    v: &[SVector<f64, N>],
+    errors: &[SVector<f64, N>],
+    attractor: SVector<f64, N>,
+    p: &SMatrix<f64, N, N>,
     margin: f64,
-) -> Result<LpvDs<2>, Error> {
+) -> Result<LpvDs<N>, Error> {
     // Posteriors of the position GMM at every sample, then Phi^T Phi and Phi^T y.
     let probe = LpvDs::new(LpvDsParameters {
         priors: gmm.weights.clone(),
         means: gmm.means.clone(),
         covariances: gmm.covariances.clone(),
-        matrices: vec![-Matrix2::identity(); gmm.weights.len()],
+        matrices: vec![-SMatrix::identity(); gmm.weights.len()],
         attractor,
-        lyapunov_matrix: Matrix2::identity(),
+        lyapunov_matrix: SMatrix::identity(),
     })
     .map_err(Error::Uncertified)?;
     let k = gmm.weights.len();
     let mut gamma = vec![0.0; k];
-    let rows = 2 * x.len();
-    let mut phi = faer::Mat::<f64>::zeros(rows, 4 * k);
+    let (rows, block) = (N * x.len(), N * N);
+    let mut phi = faer::Mat::<f64>::zeros(rows, block * k);
     let mut y = faer::Mat::<f64>::zeros(rows, 1);
     for (i, (xi, vi)) in x.iter().zip(v).enumerate() {
         probe
@@ -373,21 +386,23 @@ fn regress(
             .map_err(Error::Uncertified)?;
         let e = errors[i];
         for (c, g) in gamma.iter().enumerate() {
-            // (A e)_1 = a11 e1 + a12 e2, (A e)_2 = a21 e1 + a22 e2.
-            phi[(2 * i, 4 * c)] = g * e.x;
-            phi[(2 * i, 4 * c + 1)] = g * e.y;
-            phi[(2 * i + 1, 4 * c + 2)] = g * e.x;
-            phi[(2 * i + 1, 4 * c + 3)] = g * e.y;
+            // (A e)_r = sum_s a_rs e_s, with a_rs at column N^2 c + N r + s (A row-major).
+            for r in 0..N {
+                for (s, es) in e.iter().enumerate() {
+                    phi[(N * i + r, block * c + N * r + s)] = g * es;
+                }
+            }
         }
-        y[(2 * i, 0)] = vi.x;
-        y[(2 * i + 1, 0)] = vi.y;
+        for r in 0..N {
+            y[(N * i + r, 0)] = vi[r];
+        }
     }
     let gram_m = phi.transpose() * &phi;
     let cross_m = phi.transpose() * &y;
-    let gram: Vec<Vec<f64>> = (0..4 * k)
-        .map(|i| (0..4 * k).map(|j| gram_m[(i, j)]).collect())
+    let gram: Vec<Vec<f64>> = (0..block * k)
+        .map(|i| (0..block * k).map(|j| gram_m[(i, j)]).collect())
         .collect();
-    let cross: Vec<f64> = (0..4 * k).map(|i| cross_m[(i, 0)]).collect();
+    let cross: Vec<f64> = (0..block * k).map(|i| cross_m[(i, 0)]).collect();
     let matrices = matrices_from_data(&gram, &cross, p, margin)?;
     // Never return an uncertified model: LpvDs::new checks every M_k.
     LpvDs::new(LpvDsParameters {
@@ -402,40 +417,61 @@ fn regress(
 }
 
 /// The GMM on positions (directly, or as the position marginal of a position-direction GMM).
-fn cluster(
-    x: &[Vector2<f64>],
-    v: &[Vector2<f64>],
+fn cluster<const N: usize>(
+    x: &[SVector<f64, N>],
+    v: &[SVector<f64, N>],
     direction_weight: Option<f64>,
     settings: &GmmSettings,
-) -> Result<(Gmm<2>, Vec<(usize, f64)>), Error> {
-    match direction_weight {
-        None => select_gmm(x, settings),
-        Some(weight) => {
-            let mean = x.iter().sum::<Vector2<f64>>() / x.len() as f64;
-            let std =
-                (x.iter().map(|p| (p - mean).norm_squared()).sum::<f64>() / x.len() as f64).sqrt();
-            let scale = weight * std;
-            let features: Vec<SVector<f64, 4>> = x
-                .iter()
-                .zip(v)
-                .map(|(p, d)| {
-                    let u = d / d.norm();
-                    Vector4::new(p.x, p.y, scale * u.x, scale * u.y)
-                })
-                .collect();
-            let (g4, bic) = select_gmm(&features, settings)?;
-            let g = Gmm {
-                weights: g4.weights.clone(),
-                means: g4.means.iter().map(|m| Vector2::new(m[0], m[1])).collect(),
-                covariances: g4
-                    .covariances
-                    .iter()
-                    .map(|c| c.fixed_view::<2, 2>(0, 0).into_owned())
-                    .collect(),
-                log_likelihood: g4.log_likelihood,
-                bic: g4.bic,
-            };
-            Ok((g, bic))
-        }
+) -> Result<(Gmm<N>, Vec<(usize, f64)>), Error> {
+    let Some(weight) = direction_weight else {
+        return select_gmm(x, settings);
+    };
+    // The features have 2N entries; const generics cannot compute 2N, so each N is written out.
+    match N {
+        1 => cluster_with_direction::<N, 2>(x, v, weight, settings),
+        2 => cluster_with_direction::<N, 4>(x, v, weight, settings),
+        3 => cluster_with_direction::<N, 6>(x, v, weight, settings),
+        4 => cluster_with_direction::<N, 8>(x, v, weight, settings),
+        5 => cluster_with_direction::<N, 10>(x, v, weight, settings),
+        6 => cluster_with_direction::<N, 12>(x, v, weight, settings),
+        _ => Err(Error::UnsupportedDimension { found: N }),
     }
+}
+
+/// The position marginal of a GMM on (position, scaled velocity direction) features, F = 2N.
+fn cluster_with_direction<const N: usize, const F: usize>(
+    x: &[SVector<f64, N>],
+    v: &[SVector<f64, N>],
+    weight: f64,
+    settings: &GmmSettings,
+) -> Result<(Gmm<N>, Vec<(usize, f64)>), Error> {
+    debug_assert_eq!(F, 2 * N);
+    let mean = x.iter().sum::<SVector<f64, N>>() / x.len() as f64;
+    let std = (x.iter().map(|p| (p - mean).norm_squared()).sum::<f64>() / x.len() as f64).sqrt();
+    let scale = weight * std;
+    let features: Vec<SVector<f64, F>> = x
+        .iter()
+        .zip(v)
+        .map(|(p, d)| {
+            let u = d / d.norm();
+            SVector::from_fn(|i, _| if i < N { p[i] } else { scale * u[i - N] })
+        })
+        .collect();
+    let (gf, bic) = select_gmm(&features, settings)?;
+    let g = Gmm {
+        weights: gf.weights.clone(),
+        means: gf
+            .means
+            .iter()
+            .map(|m| m.fixed_rows::<N>(0).into_owned())
+            .collect(),
+        covariances: gf
+            .covariances
+            .iter()
+            .map(|c| c.fixed_view::<N, N>(0, 0).into_owned())
+            .collect(),
+        log_likelihood: gf.log_likelihood,
+        bic: gf.bic,
+    };
+    Ok((g, bic))
 }

@@ -1,4 +1,4 @@
-//! Bad input to the learners, the convex steps, the import and the evaluation: each case is the
+//! Bad input to the learners, the convex steps and the evaluation: each case is the
 //! exact typed error naming the culprit with its number, in a one-line message; property tests
 //! throw finite, huge, tiny, NaN and infinite values at every public entry point and require a
 //! typed error or a finite, documented result.
@@ -7,10 +7,9 @@ use ds_learn::evaluation::{
     dtw, evaluate, reproduce, resample_by_arc_length, rmse, MAX_DTW_CELLS, MAX_REPRODUCTION_STEPS,
 };
 use ds_learn::{
-    common_lyapunov, fit_gmm, fit_lpvds, fit_stable_node, fit_value_network, import_lpvds_json,
-    lyapunov_from_data, matrices_from_data, select_gmm, ClusterFeatures, Error, GmmSettings,
-    LpvSettings, NodeSettings, Trajectory, ValueNetSettings, MAX_COMPONENTS,
-    MAX_TRAINING_ITERATIONS,
+    common_lyapunov, fit_gmm, fit_lpvds, fit_stable_node, fit_value_network, lyapunov_from_data,
+    matrices_from_data, select_gmm, ClusterFeatures, Error, GmmSettings, LpvSettings, NodeSettings,
+    Trajectory, ValueNetSettings, MAX_COMPONENTS, MAX_TRAINING_ITERATIONS,
 };
 use ds_models::{DynamicalSystem, LinearDs};
 use nalgebra::{Matrix2, Vector2};
@@ -327,7 +326,7 @@ fn the_evaluation_refuses_what_it_cannot_measure() {
                 demonstration: 2,
                 sample: 9,
                 quantity: "position",
-                value: [nan_position[2].positions[9].x, f64::NAN],
+                value: vec![nan_position[2].positions[9].x, f64::NAN],
             },
         ),
         (
@@ -408,7 +407,7 @@ fn the_metrics_check_sizes_limits_and_overflow() {
         ));
     }
     assert!(matches!(
-        resample_by_arc_length(&[], 10),
+        resample_by_arc_length::<2>(&[], 10),
         Err(Error::TooFewSamples { .. })
     ));
     let huge = [Vector2::new(-f64::MAX, 0.0), Vector2::new(f64::MAX, 0.0)];
@@ -440,7 +439,7 @@ fn the_metrics_check_sizes_limits_and_overflow() {
 }
 
 #[test]
-fn the_convex_steps_and_the_import_check_their_input() {
+fn the_convex_steps_check_their_input() {
     let e = vec![Vector2::new(1.0, 0.0), Vector2::new(0.0, 1.0)];
     let v = vec![Vector2::new(-1.0, 0.0), Vector2::new(0.0, -1.0)];
     assert!(matches!(
@@ -452,7 +451,7 @@ fn the_convex_steps_and_the_import_check_their_input() {
         })
     ));
     assert!(matches!(
-        lyapunov_from_data(&[], &[], 0.01),
+        lyapunov_from_data::<2>(&[], &[], 0.01),
         Err(Error::TooFewSamples { .. })
     ));
     assert!(matches!(
@@ -510,27 +509,6 @@ fn the_convex_steps_and_the_import_check_their_input() {
         common_lyapunov(&[Matrix2::identity(), Matrix2::repeat(f64::NAN)]),
         Err(Error::NonFiniteData { index: 1, .. })
     ));
-    for (name, json) in [
-        (
-            "K beyond any length",
-            r#"{"K": 1000000000000000000, "M": 2, "Prior": [1.0], "Mu": [[0.0, 0.0]],
-                "Sigma": [[[1.0, 0.0], [0.0, 1.0]]], "A": [[[-1.0, 0.0], [0.0, -1.0]]],
-                "attractor": [0.0, 0.0]}"#,
-        ),
-        (
-            "K = 0",
-            r#"{"K": 0, "M": 2, "Prior": [], "Mu": [], "Sigma": [], "A": [], "attractor": [0.0, 0.0]}"#,
-        ),
-        (
-            "a number beyond f64",
-            r#"{"K": 1, "M": 2, "Prior": [1e400]}"#,
-        ),
-    ] {
-        assert!(
-            matches!(import_lpvds_json(json), Err(Error::Json(_))),
-            "{name}"
-        );
-    }
 }
 
 #[test]
@@ -684,20 +662,6 @@ proptest! {
         let gram: Vec<Vec<f64>> = (0..4).map(|i| (0..4).map(|j| if i == j { entries[i].abs() } else { 0.0 }).collect()).collect();
         if let Ok(m) = matrices_from_data(&gram, &entries, &(Matrix2::identity() * 0.5), margin) {
             prop_assert!(m.iter().all(|a| a.iter().all(|x| x.is_finite())));
-        }
-    }
-
-    /// The import of arbitrary numbers: parameters or a typed error, never a panic.
-    #[test]
-    fn import_never_panics(k in 0u64..4, prior in any_number(), mean in any_number(), entry in any_number()) {
-        let n = |x: f64| if x.is_finite() { format!("{x:e}") } else { "1e999".to_string() };
-        let json = format!(
-            r#"{{"K": {k}, "M": 2, "Prior": [{}], "Mu": [[{}, 0.0]], "Sigma": [[[1.0, 0.0], [0.0, {}]]],
-                "A": [[[-1.0, 0.0], [0.0, {}]]], "attractor": [0.0, 0.0]}}"#,
-            n(prior), n(mean), n(entry), n(entry)
-        );
-        if let Ok(p) = import_lpvds_json(&json) {
-            prop_assert_eq!(p.priors.len() as u64, k);
         }
     }
 }

@@ -1,13 +1,14 @@
 //! Integration tests of ds-learn: GMM recovery and determinism, the LPV-DS on real LASA data
 //! (certificate, convergence from every demonstration start, determinism), V by rollout on the
-//! learned model against an independent integration, the Python import, and (`bad_input`) bad
+//! learned model against an independent integration, the certification of a Python lpvds model,
+//! (`lpv3`) 3-D learning on a known ground truth and on CLFD positions, and (`bad_input`) bad
 //! input.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use datasets::{load_lasa, test_data};
 use ds_learn::evaluation::{evaluate, reproduce};
 use ds_learn::{
-    fit_gmm, fit_lpvds, import_lpvds_json, select_gmm, Error, GmmSettings, LpvSettings, SplitMix64,
+    common_lyapunov, fit_gmm, fit_lpvds, select_gmm, Error, GmmSettings, LpvSettings, SplitMix64,
     Trajectory,
 };
 use ds_models::{DynamicalSystem, LpvDs, LpvDsParameters};
@@ -17,6 +18,7 @@ use reach_value::{Horizon, HorizonRule, RolloutSettings, RolloutValue, ValueFunc
 
 mod bad_input;
 mod latent;
+mod lpv3;
 mod node;
 
 /// JShape from the data folder or the cache, or `None` (skipped with one line naming
@@ -228,25 +230,32 @@ fn rollout_value_on_the_learned_lpvds_matches_an_independent_integration() {
 }
 
 #[test]
-fn python_lpvds_output_is_imported_and_p_found_or_refused() {
+fn a_python_lpvds_model_read_by_datasets_is_certified_or_refused() {
+    // The reader is `datasets::parse_lpvds_json` (its layout tests are there); here: the P of a
+    // model without one is a common Lyapunov matrix, or the model is refused.
     let json = r#"{"K": 2, "M": 2, "Prior": [0.3, 0.7],
         "Mu": [[-0.05, 0.02], [0.03, -0.01]],
         "Sigma": [[[4e-4, 1e-4], [1e-4, 3e-4]], [[2e-4, 0.0], [0.0, 5e-4]]],
         "A": [[[-1.0, 2.0], [-2.0, -1.0]], [[-2.0, 0.5], [0.0, -1.0]]],
         "attractor": [0.0, 0.0]}"#;
-    let p = import_lpvds_json(json).unwrap();
-    // Mu as K x M (a row per component; also assumed when K = M).
-    assert_eq!(p.means[0], Vector2::new(-0.05, 0.02));
-    // Mu as M x K (a column per component) when K != M.
-    let three = r#"{"K": 3, "M": 2, "Prior": [0.2, 0.3, 0.5], "Mu": [[1.0, 2.0, 3.0], [4.0, 5.0, 6.0]],
-        "Sigma": [[[1.0, 0.0], [0.0, 1.0]], [[1.0, 0.0], [0.0, 1.0]], [[1.0, 0.0], [0.0, 1.0]]],
-        "A": [[[-1.0, 0.0], [0.0, -1.0]], [[-1.0, 0.0], [0.0, -1.0]], [[-1.0, 0.0], [0.0, -1.0]]],
-        "attractor": [0.0, 0.0]}"#;
-    assert_eq!(
-        import_lpvds_json(three).unwrap().means[2],
-        Vector2::new(3.0, 6.0)
-    );
-    let ds = LpvDs::new(p).unwrap();
+    let certified = |json: &str| -> Result<LpvDs<2>, Error> {
+        let m = datasets::parse_lpvds_json::<2>(json, "model.json").unwrap();
+        let lyapunov_matrix = match m.lyapunov_matrix {
+            Some(p) => p,
+            None => common_lyapunov(&m.matrices)?,
+        };
+        Ok(LpvDs::new(LpvDsParameters {
+            priors: m.priors,
+            means: m.means,
+            covariances: m.covariances,
+            matrices: m.matrices,
+            attractor: m.attractor,
+            lyapunov_matrix,
+        })
+        .unwrap())
+    };
+    let ds = certified(json).unwrap();
+    assert_eq!(ds.parameters().means[0], Vector2::new(-0.05, 0.02));
     assert!(ds.certificate().decay_rate() > 0.0);
     // With P given, it is used as is.
     let with_p = json.replace(
@@ -254,7 +263,7 @@ fn python_lpvds_output_is_imported_and_p_found_or_refused() {
         "\"P\": [[1.0, 0.0], [0.0, 1.0]], \"attractor\"",
     );
     assert_eq!(
-        import_lpvds_json(&with_p).unwrap().lyapunov_matrix,
+        certified(&with_p).unwrap().parameters().lyapunov_matrix,
         Matrix2::identity()
     );
     // Matrices with no common quadratic Lyapunov function are refused.
@@ -262,15 +271,7 @@ fn python_lpvds_output_is_imported_and_p_found_or_refused() {
         .replace("[[-1.0, 2.0], [-2.0, -1.0]]", "[[-0.1, 10.0], [0.0, -0.1]]")
         .replace("[[-2.0, 0.5], [0.0, -1.0]]", "[[-0.1, 0.0], [10.0, -0.1]]");
     assert!(matches!(
-        import_lpvds_json(&switching),
+        certified(&switching),
         Err(Error::NoCommonLyapunov { .. })
-    ));
-    assert!(matches!(
-        import_lpvds_json("{\"K\": 2}"),
-        Err(Error::Json(_))
-    ));
-    assert!(matches!(
-        import_lpvds_json(&json.replace("\"M\": 2", "\"M\": 3")),
-        Err(Error::UnsupportedDimension { found: 3 })
     ));
 }
