@@ -38,6 +38,21 @@ const ALLOWED: &[(&str, &[&str])] = &[
             "arm",
         ],
     ),
+    // The Python bindings, at the top beside franka-bridge: nothing depends on them. Not pure:
+    // they reach file and network I/O through datasets (load_lasa / load_clfd) and threads
+    // through reach-value's landscape (value_grid).
+    (
+        "dsreach-py",
+        &[
+            "geometry",
+            "ds-models",
+            "reach-value",
+            "safety-qp",
+            "closed-loop",
+            "datasets",
+            "ds-learn",
+        ],
+    ),
     (
         "xtask",
         &[
