@@ -19,11 +19,12 @@ fn states() -> Vec<Vector2<f64>> {
 }
 
 fn bench(c: &mut Criterion) {
-    let ds = SpiralDs::new(SpiralSettings {
-        decay_rate: 0.5,
-        angular_rate: 2.0,
-        attractor: Vector2::zeros(),
-    })
+    let ds = SpiralDs::new(
+        SpiralSettings::default()
+            .with_decay_rate(0.5)
+            .with_angular_rate(2.0)
+            .with_attractor(Vector2::zeros()),
+    )
     .unwrap();
     let ball = Ball::new(Vector2::new(0.0, -1.2), 0.4).unwrap();
     let value = ClosedFormValue::new(ds, ball, ClosedFormSettings::default()).unwrap();

@@ -179,30 +179,27 @@ pub fn barrier_settings(
     lyapunov: Option<LyapunovSlack>,
     infeasible: InfeasiblePolicy,
 ) -> BarrierSettings {
-    BarrierSettings {
-        value_gain,
-        safety_gain,
-        safety_margin,
-        recovery,
-        lyapunov,
-        infeasible,
-    }
+    BarrierSettings::default()
+        .with_value_gain(value_gain)
+        .with_safety_gain(safety_gain)
+        .with_safety_margin(safety_margin)
+        .with_recovery(recovery)
+        .with_lyapunov(lyapunov)
+        .with_infeasible(infeasible)
 }
 
 /// The escape recovery's settings (the rest at their defaults).
 pub fn escape_settings(clearance: f64, max_speed: f64) -> Escape {
-    Escape {
-        clearance,
-        max_speed,
-    }
+    Escape::default()
+        .with_clearance(clearance)
+        .with_max_speed(max_speed)
 }
 
 /// `CbfOnV`'s settings.
 pub fn cbf_on_v_settings(value_gain: f64, infeasible: InfeasiblePolicy) -> CbfOnVSettings {
-    CbfOnVSettings {
-        value_gain,
-        infeasible,
-    }
+    CbfOnVSettings::default()
+        .with_value_gain(value_gain)
+        .with_infeasible(infeasible)
 }
 
 /// `StackedFilter`'s settings.
@@ -211,11 +208,10 @@ pub fn stacked_settings(
     safety_gain: f64,
     infeasible: InfeasiblePolicy,
 ) -> StackedSettings {
-    StackedSettings {
-        value_gain,
-        safety_gain,
-        infeasible,
-    }
+    StackedSettings::default()
+        .with_value_gain(value_gain)
+        .with_safety_gain(safety_gain)
+        .with_infeasible(infeasible)
 }
 
 /// `LyapunovSlackFilter`'s settings.
@@ -225,22 +221,21 @@ pub fn lyapunov_slack_settings(
     slack_weight: f64,
     infeasible: InfeasiblePolicy,
 ) -> LyapunovSlackSettings {
-    LyapunovSlackSettings {
-        value_gain,
-        lyapunov_gain,
-        slack_weight,
-        infeasible,
-    }
+    LyapunovSlackSettings::default()
+        .with_value_gain(value_gain)
+        .with_lyapunov_gain(lyapunov_gain)
+        .with_slack_weight(slack_weight)
+        .with_infeasible(infeasible)
 }
 
 /// `CbfOnH`'s settings.
 pub fn cbf_on_h_settings(safety_gain: f64) -> CbfOnHSettings {
-    CbfOnHSettings { safety_gain }
+    CbfOnHSettings::default().with_safety_gain(safety_gain)
 }
 
 /// `ModulationFilter`'s settings.
 pub fn modulation_settings(tail_effect: TailEffect) -> ModulationSettings {
-    ModulationSettings { tail_effect }
+    ModulationSettings::default().with_tail_effect(tail_effect)
 }
 
 fn values_of(obj: &Bound<'_, PyAny>) -> Result<Vec<AnyValue>> {
@@ -331,7 +326,7 @@ impl PyBarrierFilter {
         };
         let lyapunov = match (lyapunov_gain, slack_weight) {
             (None, None) => None,
-            (Some(gain), Some(weight)) => Some(LyapunovSlack { gain, weight }),
+            (Some(gain), Some(weight)) => Some(LyapunovSlack::new(gain, weight)),
             _ => {
                 return Err(Failure::invalid(
                     Class::Filter,

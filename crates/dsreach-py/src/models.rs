@@ -354,11 +354,10 @@ pub fn spiral_settings(
     angular_rate: f64,
     attractor: SVector<f64, 2>,
 ) -> ds_models::SpiralSettings {
-    ds_models::SpiralSettings {
-        decay_rate,
-        angular_rate,
-        attractor,
-    }
+    ds_models::SpiralSettings::default()
+        .with_decay_rate(decay_rate)
+        .with_angular_rate(angular_rate)
+        .with_attractor(attractor)
 }
 
 #[pymethods]

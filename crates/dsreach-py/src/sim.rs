@@ -17,21 +17,19 @@ pub fn run_settings(
     stop_at_goal: bool,
     stall_speed: f64,
 ) -> RunSettings {
-    RunSettings {
-        step,
-        duration,
-        goal_tolerance,
-        stop_at_goal,
-        stall_speed,
-    }
+    RunSettings::default()
+        .with_step(step)
+        .with_duration(duration)
+        .with_goal_tolerance(goal_tolerance)
+        .with_stop_at_goal(stop_at_goal)
+        .with_stall_speed(stall_speed)
 }
 
 /// The metrics' settings: eps of the intervention rate (m/s) and the boundary band (m).
 pub fn metric_settings(intervention_threshold: f64, boundary_band: f64) -> MetricSettings {
-    MetricSettings {
-        intervention_threshold,
-        boundary_band,
-    }
+    MetricSettings::default()
+        .with_intervention_threshold(intervention_threshold)
+        .with_boundary_band(boundary_band)
 }
 
 /// A trace in one of the bound dimensions.

@@ -110,12 +110,12 @@ impl AnyValue {
 /// The truncation horizon (Assumption 2): eta (m) and the rule, the time-consistent
 /// Lyapunov-level one (default) or the paper's Eq. (tfin).
 pub fn horizon(eta: f64, paper_horizon: bool) -> Horizon {
-    let rule = if paper_horizon {
-        HorizonRule::PaperTfin
+    let h = Horizon::default().with_eta(eta);
+    if paper_horizon {
+        h.with_rule(HorizonRule::PaperTfin)
     } else {
-        Horizon::default().rule
-    };
-    Horizon { eta, rule }
+        h
+    }
 }
 
 fn cap_of(cap: bool) -> HorizonCap {
@@ -132,12 +132,10 @@ pub fn closed_form_settings(
     cap: bool,
     value_tolerance: f64,
 ) -> ClosedFormSettings {
-    ClosedFormSettings {
-        horizon,
-        cap: cap_of(cap),
-        value_tolerance,
-        ..ClosedFormSettings::default()
-    }
+    ClosedFormSettings::default()
+        .with_horizon(horizon)
+        .with_cap(cap_of(cap))
+        .with_value_tolerance(value_tolerance)
 }
 
 /// `RolloutValue`'s settings from the keywords (the rest at their defaults).
@@ -149,24 +147,21 @@ pub fn rollout_settings(
     absolute_tolerance: f64,
     max_steps: usize,
 ) -> RolloutSettings {
-    RolloutSettings {
-        horizon,
-        cap: cap_of(cap),
-        value_tolerance,
-        relative_tolerance,
-        absolute_tolerance,
-        max_steps,
-        ..RolloutSettings::default()
-    }
+    RolloutSettings::default()
+        .with_horizon(horizon)
+        .with_cap(cap_of(cap))
+        .with_value_tolerance(value_tolerance)
+        .with_relative_tolerance(relative_tolerance)
+        .with_absolute_tolerance(absolute_tolerance)
+        .with_max_steps(max_steps)
 }
 
 /// `SoftminValue`'s settings.
 pub fn softmin_settings(horizon: Horizon, samples: usize, sharpness: f64) -> SoftminSettings {
-    SoftminSettings {
-        horizon,
-        samples,
-        sharpness,
-    }
+    SoftminSettings::default()
+        .with_horizon(horizon)
+        .with_samples(samples)
+        .with_sharpness(sharpness)
 }
 
 /// How a value function is built, for either dimension.

@@ -55,11 +55,12 @@ fn status(s: FilterStatus) -> String {
 /// The cases of `tests/python/test_agreement.py`, inputs spelled the same way there.
 fn reference() -> Value {
     // spiral_ball: the README's example.
-    let spiral = SpiralDs::new(SpiralSettings {
-        decay_rate: 0.5,
-        angular_rate: 2.0,
-        attractor: Vector2::zeros(),
-    })
+    let spiral = SpiralDs::new(
+        SpiralSettings::default()
+            .with_decay_rate(0.5)
+            .with_angular_rate(2.0)
+            .with_attractor(Vector2::zeros()),
+    )
     .unwrap();
     let ball = Ball::new(Vector2::new(0.0, -1.2), 0.4).unwrap();
     let states2 = [
@@ -73,11 +74,10 @@ fn reference() -> Value {
     let softmin = SoftminValue::new(
         spiral.clone(),
         ball,
-        SoftminSettings {
-            horizon: Horizon::default(),
-            samples: 200,
-            sharpness: 100.0,
-        },
+        SoftminSettings::default()
+            .with_horizon(Horizon::default())
+            .with_samples(200)
+            .with_sharpness(100.0),
     )
     .unwrap();
     let rollout = RolloutValue::new(spiral.clone(), ball, RolloutSettings::default()).unwrap();
