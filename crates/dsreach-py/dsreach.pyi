@@ -109,7 +109,10 @@ class LpvDs(DynamicalSystem):
         """Our model JSON (schema ds_models::LpvDsParameters; `cargo xtask fit-lpvds`)."""
     @staticmethod
     def from_lpvds_json(text: str) -> "LpvDs":
-        """The JSON of the public Python `lpvds` package (K, M, Prior, Mu, Sigma, A, attractor, [P])."""
+        """The JSON of the public Python `lpvds` package (K, M, Prior, Mu, Sigma, A, attractor, [P]; M = 2 or 3).
+
+        Without P a common Lyapunov matrix is searched (Eq. eqn_stability). Raises DatasetError for a
+        corrupt file or a wrong declared size, LearningError when no common Lyapunov matrix exists."""
     def to_json(self) -> str: ...
     @property
     def components(self) -> int:

@@ -458,6 +458,24 @@ impl From<ModelN<3>> for AnyModel {
 }
 
 /// The dimension of a model JSON, from the length of its attractor.
+/// The parameters of a Python `lpvds` model: the arrays as `datasets::parse_lpvds_json` reads
+/// them, P from the file or else `ds_learn::common_lyapunov` of the A_k.
+fn lpvds_parameters<const N: usize>(text: &str) -> Result<ds_models::LpvDsParameters<N>> {
+    let model = datasets::parse_lpvds_json::<N>(text, "lpvds JSON")?;
+    let lyapunov_matrix = match model.lyapunov_matrix {
+        Some(p) => p,
+        None => ds_learn::common_lyapunov(&model.matrices)?,
+    };
+    Ok(ds_models::LpvDsParameters {
+        priors: model.priors,
+        means: model.means,
+        covariances: model.covariances,
+        matrices: model.matrices,
+        attractor: model.attractor,
+        lyapunov_matrix,
+    })
+}
+
 fn json_dim(doc: &serde_json::Value, field: &str) -> Result<usize> {
     let n = doc
         .get(field)
@@ -522,11 +540,20 @@ impl LpvDs {
     }
 
     /// Reads the JSON written by the public Python `lpvds` package (fields K, M, Prior, Mu,
-    /// Sigma, A, attractor, optional P; M = 2); without P a common Lyapunov matrix is searched.
+    /// Sigma, A, attractor, optional P; M = 2 or 3, the layout read from the declared K and M);
+    /// without P a common Lyapunov matrix is searched (Eq. eqn_stability), or the model is refused.
     #[staticmethod]
     fn from_lpvds_json(py: Python<'_>, text: &str) -> Result<Py<LpvDs>> {
-        let parameters = ds_learn::import_lpvds_json(text)?;
-        Ok(Py::new(py, Self::build(parameters)?)?)
+        // Only a peek at the declared M; the reader itself reports a corrupt file.
+        let declared = serde_json::from_str::<serde_json::Value>(text)
+            .ok()
+            .and_then(|doc| doc.get("M").and_then(serde_json::Value::as_u64));
+        let parts = match declared {
+            Some(3) => Self::build(lpvds_parameters::<3>(text)?)?,
+            // M = 2, and anything else: the reader names a wrong M in its error.
+            _ => Self::build(lpvds_parameters::<2>(text)?)?,
+        };
+        Ok(Py::new(py, parts)?)
     }
 
     /// Our model JSON of this LPV-DS (schema `ds_models::LpvDsParameters`).

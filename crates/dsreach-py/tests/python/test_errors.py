@@ -59,8 +59,11 @@ def test_model_errors_carry_the_rust_message():
         ds.LinearDs(-np.eye(3), np.zeros(2))
     with pytest.raises(ds.ModelError):
         ds.LpvDs.from_json("{\"attractor\": [0, 0]}")
-    with pytest.raises(ds.LearningError):
+    # The lpvds reader is datasets' (a corrupt file is a DatasetError naming the format).
+    with pytest.raises(ds.DatasetError) as e:
         ds.LpvDs.from_lpvds_json("not json")
+    assert e.value.kind == "Corrupt"
+    assert "lpvds JSON" in str(e.value)
 
 
 def test_geometry_and_value_errors():
