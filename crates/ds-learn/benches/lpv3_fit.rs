@@ -77,21 +77,7 @@ fn pouring() -> Option<(Vec<Trajectory<3>>, Vector3<f64>)> {
     let dt = 0.01;
     let trajectories: Vec<Trajectory<3>> = demos
         .iter()
-        .map(|d| {
-            let x = &d.positions;
-            let n = x.len();
-            let velocities = (0..n)
-                .map(|i| match i {
-                    0 => (x[1] - x[0]) / dt,
-                    i if i == n - 1 => Vector3::zeros(),
-                    i => (x[i + 1] - x[i - 1]) / (2.0 * dt),
-                })
-                .collect();
-            Trajectory {
-                positions: x.clone(),
-                velocities,
-            }
-        })
+        .map(|d| Trajectory::from_positions(d.positions.clone(), dt))
         .collect();
     let attractor = trajectories
         .iter()

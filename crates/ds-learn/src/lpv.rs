@@ -23,6 +23,27 @@ pub struct Trajectory<const N: usize = 2> {
     pub velocities: Vec<SVector<f64, N>>,
 }
 
+impl<const N: usize> Trajectory<N> {
+    /// A demonstration recorded as positions only, at a fixed sample period `dt` (s): velocities
+    /// by central differences, a forward difference at the first sample and zero at the last
+    /// (the demonstration ends at rest on the attractor).
+    pub fn from_positions(positions: Vec<SVector<f64, N>>, dt: f64) -> Self {
+        let n = positions.len();
+        let x = &positions;
+        let velocities = (0..n)
+            .map(|i| match i {
+                i if i + 1 == n => SVector::zeros(),
+                0 => (x[1] - x[0]) / dt,
+                i => (x[i + 1] - x[i - 1]) / (2.0 * dt),
+            })
+            .collect();
+        Self {
+            positions,
+            velocities,
+        }
+    }
+}
+
 /// The largest state dimension [`fit_lpvds`] learns (the clustering's position-direction
 /// features have 2N entries, written out for N = 1 to 6; a task-space position is 3-D).
 pub const MAX_DIMENSION: usize = 6;
