@@ -27,7 +27,7 @@ pub const MAX_COUPLING_LAYERS: usize = 32;
 /// The most random-Fourier features a conditioner may have.
 pub const MAX_FEATURES: usize = 64;
 
-/// One additive coupling layer: z <- R(rotation) z, then z[updates] += t(z[1 - updates]) with
+/// One additive coupling layer: z <- R(rotation) z, then `z[updates] += t(z[1 - updates])` with
 /// t(a) = slope a + sum_j weights_j cos(frequencies_j a + phases_j) (normalised units).
 #[derive(Clone, Debug, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
