@@ -36,6 +36,7 @@ mod certificate;
 mod error;
 mod jacobian;
 pub mod latent;
+pub mod lieflow;
 mod linear;
 mod lpv;
 pub mod neural;
@@ -47,6 +48,7 @@ pub use certificate::{
 pub use error::Error;
 pub use jacobian::{finite_difference_jacobian, forward_jacobian, FINITE_DIFFERENCE_STEP};
 pub use latent::{LatentDs, LatentDsParameters};
+pub use lieflow::{LieFlowDs, LieFlowParameters};
 pub use linear::{matrix_exponential, LinearDs};
 pub use lpv::{LpvDs, LpvDsParameters};
 pub use neural::{StableNode, StableNodeParameters};

@@ -4,6 +4,7 @@
 
 mod bad_input;
 mod latent;
+mod lieflow;
 mod lpv;
 mod neural;
 mod new_ds;
