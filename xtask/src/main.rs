@@ -6,6 +6,7 @@ mod contour;
 mod figures;
 mod latent;
 mod learn;
+mod lieflow;
 mod liveness;
 mod options;
 mod plot;
@@ -44,10 +45,11 @@ const OTHER_USAGE: &str = "  tidy
 /// The usage text of every command.
 fn usage() -> String {
     format!(
-        "usage: cargo xtask <command> [options]\n\ncommands:\n{REPRODUCE_USAGE}\n{}\n{}\n{}\n{}\n{OTHER_USAGE}",
+        "usage: cargo xtask <command> [options]\n\ncommands:\n{REPRODUCE_USAGE}\n{}\n{}\n{}\n{}\n{}\n{OTHER_USAGE}",
         learn::USAGE,
         train::USAGE,
         latent::USAGE,
+        lieflow::USAGE,
         liveness::USAGE
     )
 }
@@ -114,6 +116,7 @@ fn run(args: &[String]) -> Result<()> {
         "train-node" => train::train_node_command(rest),
         "train-latent" => latent::train_latent_command(rest),
         "compare-lasa" => latent::compare_lasa_command(rest),
+        "train-lieflow" => lieflow::train_lieflow_command(rest),
         "liveness" => liveness::liveness_command(rest),
         "tidy" => {
             let mut opts = Options::new(rest, OTHER_USAGE);

@@ -13,7 +13,7 @@ const ALLOWED: &[(&str, &[&str])] = &[
     ("safety-qp", &["geometry", "ds-models", "reach-value"]),
     ("closed-loop", &["geometry", "ds-models", "safety-qp"]),
     ("datasets", &[]),
-    ("ds-learn", &["ds-models"]),
+    ("ds-learn", &["ds-models", "se3"]),
     ("arm", &[]),
     ("se3", &[]),
     (

@@ -11,6 +11,11 @@ pub const CLFD_TASKS: [&str; 4] = ["openbox", "bottle2shelf", "platestandingtoly
 /// centimetres; the source does not say. Recorded here so every consumer can see the assumption.
 pub const CLFD_UNIT: f64 = 1e-2;
 
+/// The sample period assumed (s): the files store no time; we read the 1000 samples of a
+/// demonstration as 10 s at 100 Hz. Recorded here, like [`CLFD_UNIT`], so every consumer uses
+/// the same time base.
+pub const CLFD_DT: f64 = 0.01;
+
 /// One SE(3) demonstration, positions in metres.
 #[derive(Clone, Debug, PartialEq)]
 pub struct PoseDemonstration {

@@ -52,7 +52,7 @@ pub mod test_data;
 /// about 0.5 MB): a larger file is [`Error::TooLarge`] before anything is read into memory.
 pub const MAX_FILE_BYTES: usize = 64 * 1024 * 1024;
 
-pub use clfd::{load_clfd, parse_clfd, PoseDemonstration, CLFD_TASKS, CLFD_UNIT};
+pub use clfd::{load_clfd, parse_clfd, PoseDemonstration, CLFD_DT, CLFD_TASKS, CLFD_UNIT};
 pub use error::Error;
 pub use lasa::{load_lasa, parse_lasa, Demonstration, LasaShape, LASA_SHAPES, LASA_UNIT};
 pub use lpvds::{load_lpvds_json, parse_lpvds_json, LpvdsModel};

@@ -74,7 +74,7 @@ fn pouring() -> Option<(Vec<Trajectory<3>>, Vector3<f64>)> {
         ..datasets::Source::from_env()
     };
     let (demos, _) = datasets::load_clfd("pouring", &source).ok()?;
-    let dt = 0.01;
+    let dt = datasets::CLFD_DT;
     let trajectories: Vec<Trajectory<3>> = demos
         .iter()
         .map(|d| Trajectory::from_positions(d.positions.clone(), dt))

@@ -63,6 +63,7 @@ mod error;
 pub mod evaluation;
 mod gmm;
 mod latent;
+mod lieflow;
 mod lpv;
 mod nn;
 mod node;
@@ -75,6 +76,10 @@ mod value_targets;
 pub use error::Error;
 pub use gmm::{fit_gmm, select_gmm, Gmm, GmmSettings, MAX_COMPONENTS, MAX_EM_ITERATIONS};
 pub use latent::{fit_latent_ds, LatentFit, LatentProgress, LatentSettings};
+pub use lieflow::{
+    chart_trajectories, evaluate_lieflow, fit_lieflow, goal_pose, LieFlowFit, LieFlowProgress,
+    LieFlowSettings, PoseEvaluation,
+};
 pub use lpv::{
     fit_lpvds, ClusterFeatures, LpvFit, LpvSettings, Stage, Trajectory, MAX_CANDIDATES,
     MAX_DIMENSION,

@@ -239,7 +239,7 @@ impl LieBijection {
                 std::array::from_fn(|r| std::array::from_fn(|c| l.mixing[6 * r + c]));
             let q = Matrix6::from_fn(|r, c| mixing[r][c]);
             let defect = (q.transpose() * q - Matrix6::identity()).amax();
-            if !(defect <= ORTHOGONALITY_TOLERANCE) {
+            if defect.is_nan() || defect > ORTHOGONALITY_TOLERANCE {
                 return Err(shape(format!(
                     "layer {k}: the mixing is not orthogonal (largest |Q^T Q - I| entry {defect:e}, at most {ORTHOGONALITY_TOLERANCE:e})"
                 )));

@@ -181,12 +181,11 @@ fn a_stable_3d_ground_truth_is_recovered_certified_and_convergent() {
     }
 }
 
-/// The time base assumed for CLFD, whose files store no time: 1000 samples over 10 s (s).
 #[cfg(feature = "sdp")]
-const CLFD_DT: f64 = 0.01;
+use datasets::CLFD_DT;
 
 /// A CLFD skill's end-effector positions: metres (the files' values look like centimetres,
-/// `datasets::CLFD_UNIT`), samples [`CLFD_DT`] apart, velocities by central differences (one-sided at the start;
+/// `datasets::CLFD_UNIT`), samples `datasets::CLFD_DT` apart (the assumed time base), velocities by central differences (one-sided at the start;
 /// the final sample at zero velocity); the attractor is the mean of the demonstrations' final
 /// points.
 #[cfg(feature = "sdp")]

@@ -18,6 +18,7 @@ use reach_value::{Horizon, HorizonRule, RolloutSettings, RolloutValue, ValueFunc
 
 mod bad_input;
 mod latent;
+mod lieflow;
 mod lpv3;
 mod node;
 
