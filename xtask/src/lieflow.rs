@@ -124,6 +124,13 @@ pub fn train_lieflow_command(args: &[String]) -> Result<()> {
                 if skills.is_empty() {
                     bail!("--skills: no skill given");
                 }
+                if let Some((k, s)) = skills
+                    .iter()
+                    .enumerate()
+                    .find(|(k, s)| skills[..*k].contains(s))
+                {
+                    bail!("--skills: `{s}` is given twice (position {})", k + 1);
+                }
             }
             "--out-dir" => out_dir = Some(opts.path(flag)?),
             "--data-dir" => source = source.with_data_dir(opts.path(flag)?),
@@ -164,12 +171,12 @@ pub fn train_lieflow_command(args: &[String]) -> Result<()> {
     }
     source.check_data_dir()?;
     println!(
-        "| Skill | samples | loss (from) | alpha (1/s) | position error (mm) | orientation error (rad) | DTW (mm) | at 10 s: position (mm) | orientation (rad) | settled within 1 cm, 0.05 rad after (s) | fit (s) |"
+        "| Skill | samples | loss (from) | alpha (1/s) | position error (mm) | orientation error (rad) | DTW (mm) | at the last sample (9.99 s): position (mm) | orientation (rad) | settled within 1 cm, 0.05 rad after (s) | fit (s) |"
     );
     println!("|---|---|---|---|---|---|---|---|---|---|---|");
     let mut staged = StagedFiles::new();
     for (k, s) in skills.iter().enumerate() {
-        let (goal, fit, e, seconds) = train_skill(s, &source, &settings, 250)?;
+        let (goal, fit, e, seconds) = train_skill(s, &source, &settings, 500)?;
         println!(
             "| {s} | {} | {:.3} ({:.3}) | {:.3} | {:.1} | {:.3} | {:.1} | {:.1} | {:.3} | {:.1} | {seconds:.1} |",
             fit.samples,

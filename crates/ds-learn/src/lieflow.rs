@@ -131,8 +131,9 @@ pub const MAX_CHART_ANGLE: f64 = 0.9 * std::f64::consts::PI;
 
 /// The goal pose H_o of pose demonstrations: the mean of their final poses (positions averaged;
 /// the unit quaternions sign-aligned to the first and averaged, then normalised: the chordal
-/// mean, exact for equal rotations). An empty list or an empty demonstration is
-/// [`Error::TooFewSamples`]; opposite mean quaternions (no mean) [`Error::InvalidSetting`].
+/// mean, exact for equal rotations). An empty list is [`Error::TooFewSamples`], an empty
+/// demonstration [`Error::DemonstrationTooShort`], non-finite final poses [`Error::NotFinite`],
+/// quaternions that cancel (no mean) [`Error::InvalidSetting`].
 pub fn goal_pose(demonstrations: &[Vec<Isometry3<f64>>]) -> Result<Isometry3<f64>, Error> {
     let mut finals = Vec::with_capacity(demonstrations.len());
     for (k, d) in demonstrations.iter().enumerate() {
@@ -556,6 +557,11 @@ pub fn fit_lieflow(
     })
 }
 
+fn pose_is_finite(pose: &Isometry3<f64>) -> bool {
+    pose.translation.vector.iter().all(|v| v.is_finite())
+        && pose.rotation.coords.iter().all(|v| v.is_finite())
+}
+
 /// Reproduction metrics of a LieFlow DS on pose demonstrations (see [`evaluate_lieflow`]).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PoseEvaluation {
@@ -567,8 +573,8 @@ pub struct PoseEvaluation {
     /// Mean over demonstrations of the DTW distance of the end-effector paths, both resampled to
     /// [`crate::evaluation::RESAMPLE`] points by arc length (m, mean per point).
     pub dtw: f64,
-    /// The largest position error (m) from the goal pose over the demonstrations at the end of
-    /// each demonstration's duration.
+    /// The largest position error (m) from the goal pose over the demonstrations at the last
+    /// sample time of each demonstration ((n - 1) dt).
     pub end_position: f64,
     /// The largest orientation error (rad) from the goal pose likewise.
     pub end_orientation: f64,
@@ -593,10 +599,12 @@ pub const SETTLING_WINDOW: f64 = 20.0;
 /// The reproduction of pose demonstrations (`dt` seconds apart) by the LieFlow DS on the goal
 /// chart of `goal`: each demonstration's start pose is rolled out in closed form
 /// (x_hat(t) = psi^-1(e^{-alpha t} psi(x_hat_0))) at the demonstration's sample times and
-/// compared in position, orientation and DTW; the rollout is followed on, at the same sample
-/// period, for the settling time to within `position` (m) and `orientation` (rad) of the goal.
-/// Empty or one-sample demonstrations, a bad `dt` or tolerance, and a non-finite rollout are
-/// errors.
+/// compared in position, orientation and DTW (the DTW compares the demonstrated path with the
+/// rollout over the same duration, so it mixes path shape with timing); the rollout is followed
+/// on, at the same sample period, for the settling time to within `position` (m) and
+/// `orientation` (rad) of the goal. Empty or one-sample demonstrations, a bad `dt` or
+/// tolerance, non-finite poses ([`Error::NonFiniteSample`], [`Error::NotFinite`]), a model whose
+/// attractor is not the chart's origin, and a non-finite rollout are errors.
 pub fn evaluate_lieflow(
     ds: &LieFlowDs,
     goal: &Isometry3<f64>,
@@ -614,6 +622,31 @@ pub fn evaluate_lieflow(
             needed: 1,
             found: 0,
         });
+    }
+    if !pose_is_finite(goal) {
+        return Err(Error::NotFinite { what: "goal pose" });
+    }
+    if ds.bijection().attractor().norm() != 0.0 {
+        return Err(Error::InvalidSetting {
+            what: "LieFlow DS",
+            reason: "its attractor is not the goal chart's origin (x_hat = 0, the goal pose)",
+        });
+    }
+    for (k, d) in demonstrations.iter().enumerate() {
+        if let Some(i) = d.iter().position(|pose| !pose_is_finite(pose)) {
+            return Err(Error::NonFiniteSample {
+                demonstration: k,
+                sample: i,
+                quantity: "pose",
+                value: d[i]
+                    .translation
+                    .vector
+                    .iter()
+                    .chain(d[i].rotation.coords.iter())
+                    .copied()
+                    .collect(),
+            });
+        }
     }
     let inverse = goal.inverse();
     let (mut pos, mut ori, mut dtw_sum) = (0.0, 0.0, 0.0);
@@ -859,6 +892,82 @@ mod tests {
         assert!(matches!(
             chart_trajectories(&goal, &[vec![goal]], 0.0),
             Err(Error::OutOfRange { what: "dt", .. })
+        ));
+    }
+
+    /// A model with no layers: psi = S^-1 x, the chart field -alpha x_hat.
+    fn straight(rate: f64, attractor: Vec<f64>) -> LieFlowDs {
+        LieFlowDs::new(LieFlowParameters {
+            attractor,
+            scales: vec![1.0; 6],
+            layers: vec![],
+            rate,
+        })
+        .unwrap()
+    }
+
+    #[test]
+    fn evaluation_of_a_model_on_its_own_rollouts() {
+        let goal = Isometry3::from_parts(
+            Translation3::new(0.4, -0.1, 0.3),
+            UnitQuaternion::from_scaled_axis(nalgebra::Vector3::new(0.2, 0.5, -0.1)),
+        );
+        let ds = straight(1.0, vec![0.0; 6]);
+        // A pure rotation: the position stays at the goal's, the angle decays as 0.8 e^{-t}.
+        let x0 = Vector6::new(0.0, 0.0, 0.0, 0.8, 0.0, 0.0);
+        let dt = 0.01;
+        let demo: Vec<Isometry3<f64>> = (0..500)
+            .map(|i| goal * se3::exp(&ds.flow(&x0, i as f64 * dt)))
+            .collect();
+        let e = evaluate_lieflow(&ds, &goal, std::slice::from_ref(&demo), dt, 0.01, 0.05).unwrap();
+        assert!(
+            e.position_error < 1e-12 && e.orientation_error < 1e-9 && e.dtw < 1e-9,
+            "{e:?}"
+        );
+        // Settled when 0.8 e^{-t} <= 0.05: t = ln 16, to one sample.
+        let t = 16f64.ln();
+        assert!(
+            e.settling_time >= t && e.settling_time <= t + dt + 1e-12,
+            "{e:?}"
+        );
+        assert!(
+            (e.end_orientation - 0.8 * (-4.99f64).exp()).abs() < 1e-9,
+            "{e:?}"
+        );
+        assert!(e.converged_within(t + dt) && !e.converged_within(t - dt));
+        // A tolerance the window (20 x 4.99 s) cannot reach: not settled.
+        let never =
+            evaluate_lieflow(&ds, &goal, std::slice::from_ref(&demo), dt, 0.01, 1e-60).unwrap();
+        assert_eq!(never.settling_time, f64::INFINITY);
+        // Bad input.
+        let mut bad = demo.clone();
+        bad[7].translation.vector.x = f64::NAN;
+        assert!(matches!(
+            evaluate_lieflow(&ds, &goal, &[bad], dt, 0.01, 0.05),
+            Err(Error::NonFiniteSample {
+                demonstration: 0,
+                sample: 7,
+                ..
+            })
+        ));
+        assert!(matches!(
+            evaluate_lieflow(
+                &straight(1.0, vec![0.1; 6]),
+                &goal,
+                std::slice::from_ref(&demo),
+                dt,
+                0.01,
+                0.05
+            ),
+            Err(Error::InvalidSetting { .. })
+        ));
+        assert!(matches!(
+            evaluate_lieflow(&ds, &goal, &[demo[..1].to_vec()], dt, 0.01, 0.05),
+            Err(Error::DemonstrationTooShort { .. })
+        ));
+        assert!(matches!(
+            evaluate_lieflow(&ds, &goal, &[demo], dt, 0.0, 0.05),
+            Err(Error::OutOfRange { .. })
         ));
     }
 

@@ -7,9 +7,9 @@
 //!
 //! psi(x) = Phi(S^-1 (x - x*)) - Phi(0), S = diag(scales), Phi a chain of additive coupling
 //! layers on the halves (a, b) in R^3 x R^3 of the state: each layer applies a fixed orthogonal
-//! mixing Q_k, then a <- a + t_k(b) with the random-Fourier conditioner
-//! t_k(b) = C_k b + sum_j w_kj cos(omega_kj . b + beta_kj) (omega, beta and Q fixed from a seed;
-//! C and w trained). A layer's Jacobian is [[I, T'], [0, I]] Q_k with
+//! mixing Q_k, then a <- a + t_k(b) with the cosine-MLP conditioner
+//! t_k(b) = C_k b + sum_j w_kj cos(omega_kj . b + beta_kj) (`ds_learn::fit_lieflow` trains C, w,
+//! omega and beta and keeps Q fixed from a seed). A layer's Jacobian is [[I, T'], [0, I]] Q_k with
 //! T'(b) = C - sum_j w_j sin(omega_j . b + beta_j) omega_j^T, so ||T'|| <= G_k = ||C||_F +
 //! sum_j ||w_j|| ||omega_j|| everywhere and each layer and its inverse have norm at most
 //! (G_k + sqrt(G_k^2 + 4)) / 2: psi and psi^-1 have global Lipschitz bounds

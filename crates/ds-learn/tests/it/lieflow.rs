@@ -7,7 +7,6 @@
 use datasets::{load_clfd, test_data, CLFD_DT};
 use ds_learn::{chart_trajectories, evaluate_lieflow, fit_lieflow, goal_pose, LieFlowSettings};
 use ds_models::lieflow::{LieFlowDs, LieFlowParameters};
-use ds_models::DynamicalSystem;
 use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion, Vector3};
 
 /// A CLFD skill's demonstrations as poses (metres), or `None` (skipped with one line naming
@@ -61,10 +60,10 @@ fn committed_lieflow_skills_settle_at_the_goal_pose_and_follow_the_demonstration
             return;
         };
         let (goal, parameters) = committed(task);
-        assert!(
-            (goal_pose(&poses).unwrap().translation.vector - goal.translation.vector).norm()
-                < 1e-12
-        );
+        // The committed goal is the mean final pose of the data.
+        let mean = goal_pose(&poses).unwrap();
+        assert!((mean.translation.vector - goal.translation.vector).norm() < 1e-12);
+        assert!(mean.rotation.angle_to(&goal.rotation) < 1e-9);
         // The untrained model of the same rate and scales: no layers, so the chart field is
         // -alpha x_hat (straight lines in the chart): what training must beat.
         let straight = LieFlowDs::new(LieFlowParameters {
@@ -94,9 +93,10 @@ fn committed_lieflow_skills_settle_at_the_goal_pose_and_follow_the_demonstration
         // demonstrations span tens of centimetres and up to a radian; the exponential latent
         // decay is slower than the demonstrations at their start, so the time-aligned errors
         // are larger than the DTW). openbox (optional in the issue) is a known failure of this
-        // model, reported in docs/benchmarks.md: it turns by up to 2 rad and the trained
-        // rollouts leave the demonstrations (DTW above the straight decay's); only its
-        // convergence is asserted.
+        // model, reported in docs/benchmarks.md: its trained rollouts leave the demonstrations
+        // (DTW above the straight decay's; 2 rad from the goal at the end of the demonstrated
+        // time, although no demonstration is more than 1.4 rad away); only its convergence is
+        // asserted.
         if task != "openbox" {
             assert!(
                 e.dtw < 0.8 * base.dtw,
@@ -107,7 +107,6 @@ fn committed_lieflow_skills_settle_at_the_goal_pose_and_follow_the_demonstration
                 "{task}: {e:?}"
             );
         }
-        assert!(ds.velocity(&nalgebra::Vector6::zeros()).norm() < 1e-12);
     }
 }
 
@@ -116,7 +115,9 @@ fn training_on_pouring_reproduces_the_committed_weights() {
     let Some(poses) = clfd_poses("pouring") else {
         return;
     };
-    let (goal, parameters) = committed("pouring");
+    let (_, parameters) = committed("pouring");
+    // The path of `cargo xtask train-lieflow`: the goal from the data, then its chart.
+    let goal = goal_pose(&poses).unwrap();
     let charts = chart_trajectories(&goal, &poses, CLFD_DT).unwrap();
     let mut reports = 0;
     let fit = fit_lieflow(&charts, &LieFlowSettings::default(), &mut |_| reports += 1).unwrap();
@@ -144,6 +145,8 @@ fn training_on_pouring_reproduces_the_committed_weights() {
         .zip(&b)
         .map(|(x, y)| (x - y).abs())
         .fold(0.0, f64::max);
+    // Bit-identical on the machine that wrote them; 1e-9 leaves room for another libm's last
+    // bits in sin, cos and exp over 3000 Adam steps.
     assert!(
         worst < 1e-9,
         "retrained weights differ from the committed ones by {worst:e}"
