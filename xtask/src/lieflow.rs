@@ -24,6 +24,7 @@ pub const USAGE: &str =
     "  train-lieflow [--skills <S1,S2,...>] [--out-dir <dir>] [--data-dir <dir>] [--seed <n>]
              [--iterations <1..=1000000>] [--layers <1..=32>] [--features <1..=64>]
              [--learning-rate <0 < r <= 1>] [--frequency-scale <r > 0>] [--stride <1..=1000>]
+             [--slope-penalty <r >= 0>]
       Train the SE(3) LieFlow DS (coupling layers on the goal chart Log(H_o^-1 H), latent
       z_dot = -alpha z) on CLFD skills (default: pouring, bottle2shelf, platestandingtolying,
       openbox), print the reproduction metrics as a markdown table, and with --out-dir write
@@ -155,6 +156,10 @@ pub fn train_lieflow_command(args: &[String]) -> Result<()> {
             "--frequency-scale" => {
                 settings.frequency_scale = options::real(flag, opts.value(flag)?, Reals::Positive)?
             }
+            "--slope-penalty" => {
+                settings.slope_penalty =
+                    options::real(flag, opts.value(flag)?, Reals::NonNegativeAtMost(1e6))?
+            }
             "--stride" => settings.stride = options::count(flag, opts.value(flag)?, 1..=1000)?,
             other => return Err(opts.unknown(other)),
         }
@@ -171,18 +176,19 @@ pub fn train_lieflow_command(args: &[String]) -> Result<()> {
     }
     source.check_data_dir()?;
     println!(
-        "| Skill | samples | loss (from) | alpha (1/s) | position error (mm) | orientation error (rad) | DTW (mm) | at the last sample (9.99 s): position (mm) | orientation (rad) | settled within 1 cm, 0.05 rad after (s) | fit (s) |"
+        "| Skill | samples | loss (from) | alpha (1/s) | L_inv | position error (mm) | orientation error (rad) | DTW (mm) | at the last sample (9.99 s): position (mm) | orientation (rad) | settled within 1 cm, 0.05 rad after (s) | fit (s) |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
     let mut staged = StagedFiles::new();
     for (k, s) in skills.iter().enumerate() {
         let (goal, fit, e, seconds) = train_skill(s, &source, &settings, 500)?;
         println!(
-            "| {s} | {} | {:.3} ({:.3}) | {:.3} | {:.1} | {:.3} | {:.1} | {:.1} | {:.3} | {:.1} | {seconds:.1} |",
+            "| {s} | {} | {:.3} ({:.3}) | {:.3} | {:.2e} | {:.1} | {:.3} | {:.1} | {:.1} | {:.3} | {:.1} | {seconds:.1} |",
             fit.samples,
             fit.loss,
             fit.initial_loss,
             fit.parameters.rate,
+            fit.ds.bijection().inverse_lipschitz(),
             e.position_error * 1e3,
             e.orientation_error,
             e.dtw * 1e3,

@@ -41,12 +41,18 @@ pub struct LieFlowSettings {
     pub stride: usize,
     /// Seed of the mixings and the initial features.
     pub seed: u64,
+    /// lambda >= 0 (dimensionless): the weight of the slope penalty
+    /// sum_k (||C_k||_F^2 + sum_j ||w_kj||^2 ||omega_kj||^2) added to the loss, which keeps the
+    /// layers' slope bounds G_k, and with them the global Lipschitz bounds of psi and psi^-1 that
+    /// the certificate and the value function's window bounds use, small (docs/math.md,
+    /// "LieFlow training"); 0 turns it off.
+    pub slope_penalty: f64,
 }
 
 impl Default for LieFlowSettings {
     /// The setting of the committed CLFD weights (`fixtures/models/lieflow_<skill>.json`): 8
     /// layers of 16 features, frequency scale 1, 3000 Adam steps from 5e-3, stride 20 (450
-    /// samples of a 9 x 1000 skill), seed 7.
+    /// samples of a 9 x 1000 skill), seed 7, slope penalty 0.1.
     fn default() -> Self {
         Self {
             layers: 8,
@@ -56,6 +62,7 @@ impl Default for LieFlowSettings {
             learning_rate: 5e-3,
             stride: 20,
             seed: 7,
+            slope_penalty: 0.1,
         }
     }
 }
@@ -94,6 +101,11 @@ impl LieFlowSettings {
     /// These settings with [`LieFlowSettings::seed`] set to `seed`.
     pub fn with_seed(mut self, seed: u64) -> Self {
         self.seed = seed;
+        self
+    }
+    /// These settings with [`LieFlowSettings::slope_penalty`] set to `slope_penalty`.
+    pub fn with_slope_penalty(mut self, slope_penalty: f64) -> Self {
+        self.slope_penalty = slope_penalty;
         self
     }
 }
@@ -443,6 +455,7 @@ fn loss_on_tape(
     params: &[DMatrix<f64>],
     data: &ChartData,
     speed2: f64,
+    penalty: f64,
 ) -> (Var, Vec<Var>) {
     let (v, vars) = velocity_on_tape(tape, mixings, params, &data.states);
     let mut total: Option<Var> = None;
@@ -458,7 +471,37 @@ fn loss_on_tape(
     }
     let total = total.unwrap_or(v[0]);
     let b = data.states.ncols() as f64;
-    (tape.scale(total, 1.0 / (b * speed2)), vars)
+    let fit = tape.scale(total, 1.0 / (b * speed2));
+    if penalty <= 0.0 {
+        return (fit, vars);
+    }
+    // lambda sum_k (||C_k||_F^2 + sum_j ||w_kj||^2 ||omega_kj||^2): a smooth stand-in for the
+    // slope bounds G_k whose product is the global Lipschitz bound (docs/math.md, "LieFlow
+    // training").
+    let mut slopes = fit;
+    let mut first = true;
+    for layer in vars.chunks_exact(VARS_PER_LAYER) {
+        let sq = |tape: &mut Tape, a: Var| tape.mul(a, a);
+        let mut osq = sq(tape, layer[0]);
+        for &o in &layer[1..3] {
+            let t = sq(tape, o);
+            osq = tape.add(osq, t);
+        }
+        let mut wsq = sq(tape, layer[4]);
+        for &w in &layer[5..7] {
+            let t = sq(tape, w);
+            wsq = tape.add(wsq, t);
+        }
+        let mut term = tape.matmul(wsq, osq);
+        for &c in &layer[7..16] {
+            let t = sq(tape, c);
+            term = tape.add(term, t);
+        }
+        slopes = if first { term } else { tape.add(slopes, term) };
+        first = false;
+    }
+    let scaled = tape.scale(slopes, penalty);
+    (tape.add(fit, scaled), vars)
 }
 
 fn export(
@@ -494,6 +537,7 @@ fn validate(settings: &LieFlowSettings) -> Result<(), Error> {
     check_count("features", settings.features, 1, MAX_LIE_FEATURES)?;
     check_positive("frequency_scale", settings.frequency_scale)?;
     check_positive("learning_rate", settings.learning_rate)?;
+    crate::error::check_non_negative("slope_penalty", settings.slope_penalty)?;
     check_count(
         "iterations",
         settings.iterations,
@@ -530,7 +574,14 @@ pub fn fit_lieflow(
     let mut params = init_params(settings, &data, &mut rng);
     let initial_loss = {
         let mut tape = Tape::new();
-        let (l, _) = loss_on_tape(&mut tape, &mixings, &params, &data, speed2);
+        let (l, _) = loss_on_tape(
+            &mut tape,
+            &mixings,
+            &params,
+            &data,
+            speed2,
+            settings.slope_penalty,
+        );
         tape.value(l)[(0, 0)]
     };
     let loss = train(
@@ -540,7 +591,14 @@ pub fn fit_lieflow(
         "LieFlow training loss",
         |all| {
             let mut tape = Tape::new();
-            let (l, vars) = loss_on_tape(&mut tape, &mixings, all, &data, speed2);
+            let (l, vars) = loss_on_tape(
+                &mut tape,
+                &mixings,
+                all,
+                &data,
+                speed2,
+                settings.slope_penalty,
+            );
             (tape, l, vars)
         },
         |_| {},
@@ -778,11 +836,11 @@ mod tests {
         let params = random_params(&s, &d, 9);
         let loss = |p: &[DMatrix<f64>]| {
             let mut tape = Tape::new();
-            let (l, _) = loss_on_tape(&mut tape, &mixings, p, &d, speed2);
+            let (l, _) = loss_on_tape(&mut tape, &mixings, p, &d, speed2, 0.3);
             tape.value(l)[(0, 0)]
         };
         let mut tape = Tape::new();
-        let (l, vars) = loss_on_tape(&mut tape, &mixings, &params, &d, speed2);
+        let (l, vars) = loss_on_tape(&mut tape, &mixings, &params, &d, speed2, 0.3);
         let grads = tape.gradients(l);
         let h = 1e-6;
         let mut checked = 0;

@@ -75,7 +75,7 @@ fn committed_lieflow_skills_settle_at_the_goal_pose_and_follow_the_demonstration
         let e = evaluate_lieflow(&ds, &goal, &poses, CLFD_DT, 0.01, 0.05).unwrap();
         let base = evaluate_lieflow(&straight, &goal, &poses, CLFD_DT, 0.01, 0.05).unwrap();
         println!(
-            "{task}: rate {:.3} 1/s, position error {:.1} mm, orientation error {:.3} rad, DTW {:.1} mm (untrained {:.1} mm), at 10 s {:.1} mm / {:.3} rad, settled after {:.1} s",
+            "{task}: rate {:.3} 1/s, position error {:.1} mm, orientation error {:.3} rad, DTW {:.1} mm (untrained {:.1} mm), at the last sample {:.1} mm / {:.3} rad, settled after {:.1} s",
             ds.rate(),
             e.position_error * 1e3,
             e.orientation_error,
@@ -88,25 +88,21 @@ fn committed_lieflow_skills_settle_at_the_goal_pose_and_follow_the_demonstration
         // Every start settles within 1 cm and 0.05 rad of the goal pose within 60 s (the
         // demonstrations last 10 s; the learned latent rate is slow where they end slowly).
         assert!(e.converged_within(60.0), "{task}: {e:?}");
-        // On the three skills of Table II the reproduction follows the demonstrated paths: its
-        // DTW is well below that of the straight chart decay, and within a few centimetres (the
-        // demonstrations span tens of centimetres and up to a radian; the exponential latent
-        // decay is slower than the demonstrations at their start, so the time-aligned errors
-        // are larger than the DTW). openbox (optional in the issue) is a known failure of this
-        // model, reported in docs/benchmarks.md: its trained rollouts leave the demonstrations
-        // (DTW above the straight decay's; 2 rad from the goal at the end of the demonstrated
-        // time, although no demonstration is more than 1.4 rad away); only its convergence is
-        // asserted.
-        if task != "openbox" {
-            assert!(
-                e.dtw < 0.8 * base.dtw,
-                "{task}: {e:?} vs untrained {base:?}"
-            );
-            assert!(
-                e.dtw < 0.06 && e.position_error < 0.12 && e.orientation_error < 0.3,
-                "{task}: {e:?}"
-            );
-        }
+        // The reproduction follows the demonstrated paths: its DTW is well below that of the
+        // straight chart decay, and within a few centimetres (the demonstrations span tens of
+        // centimetres and up to 2 rad; the exponential latent decay is slower than the
+        // demonstrations at their start, so the time-aligned errors are larger than the DTW).
+        assert!(
+            e.dtw < 0.8 * base.dtw,
+            "{task}: {e:?} vs untrained {base:?}"
+        );
+        assert!(
+            e.dtw < 0.06 && e.position_error < 0.12 && e.orientation_error < 0.3,
+            "{task}: {e:?}"
+        );
+        // The slope penalty keeps the global Lipschitz bound of psi^-1, which the certificate
+        // and the value function's window bounds use, moderate (1e6 and more without it).
+        assert!(ds.bijection().inverse_lipschitz() < 200.0, "{task}");
     }
 }
 
@@ -122,8 +118,9 @@ fn training_on_pouring_reproduces_the_committed_weights() {
     let mut reports = 0;
     let fit = fit_lieflow(&charts, &LieFlowSettings::default(), &mut |_| reports += 1).unwrap();
     assert!(reports > 2);
+    // The loss includes the slope penalty (zero at the start).
     assert!(
-        fit.loss < 0.5 * fit.initial_loss,
+        fit.loss < 0.6 * fit.initial_loss,
         "{} from {}",
         fit.loss,
         fit.initial_loss
