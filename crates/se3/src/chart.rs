@@ -72,6 +72,13 @@ impl GoalChart {
         Ok(self.goal * exp(x_hat))
     }
 
+    /// The end-effector position p(x_hat) = t_o + R_o J_l(phi) rho of H_o Exp(x_hat)
+    /// ([`crate::chart_position`]).
+    pub fn position(&self, x_hat: &Vector6<f64>) -> Result<Vector3<f64>, Error> {
+        check_vector("chart vector", x_hat)?;
+        Ok(crate::chart_position(&self.goal, x_hat))
+    }
+
     /// The body twist H^-1 H_dot = J_r(x_hat) x_hat_dot (translation first, moving frame).
     pub fn body_twist(
         &self,

@@ -1,7 +1,9 @@
 //! SE(3) poses for pose-space motion policies (the paper's Sec. "SE(3) Reachability"): the
 //! exponential and logarithm of SO(3) and SE(3), their left and right Jacobians, and the goal
 //! chart x_hat = Log(H_o^-1 H) in R^6 with the maps between a chart velocity and the twists a
-//! robot takes (docs/math.md, "SE(3) charts").
+//! robot takes (docs/math.md, "SE(3) charts"), and the end-effector position p(x_hat) on the chart
+//! with its Jacobian and proven Lipschitz bounds (docs/math.md, "End-effector position on the goal
+//! chart").
 //!
 //! Conventions (those of Barfoot's "State Estimation for Robotics", Ch. 7):
 //! - a chart vector or twist is xi = (rho, phi) in R^6, **translation first**: rho (m), phi a
@@ -42,10 +44,15 @@
 
 mod chart;
 mod error;
+mod position;
 mod so3;
 
 pub use chart::{BaseTwist, GoalChart};
 pub use error::Error;
+pub use position::{
+    chart_position, chart_position_and_jacobian, position_coefficients, position_lipschitz,
+    position_second_derivative_bound, translation_reach, SERIES_THRESHOLD_SQUARED,
+};
 pub use so3::{hat, so3_exp, so3_left_jacobian, so3_left_jacobian_inverse, so3_log};
 
 use nalgebra::{Isometry3, Matrix3, Matrix6, Translation3, Vector3, Vector6};
