@@ -24,6 +24,8 @@ use crate::{DynamicalSystem, Error, LyapunovFunction, StabilityCertificate};
 use nalgebra::{Matrix6, Vector6};
 use std::sync::Arc;
 
+mod flow;
+
 /// The most coupling layers a LieFlow bijection may have.
 pub const MAX_LIE_LAYERS: usize = 32;
 /// The most random-Fourier features a LieFlow conditioner may have.
@@ -433,7 +435,8 @@ impl LyapunovFunction<6> for LieFlowLyapunov {
 
 /// The SE(3) LieFlow DS on the goal chart: x_hat_dot = J_psi(x_hat)^-1 (-alpha psi(x_hat)),
 /// stable by construction with the certificate [`LieFlowLyapunov`] (alpha_L = 2 alpha,
-/// c1 = 1 / L_inv^2), and its closed-form flow [`LieFlowDs::flow`].
+/// c1 = 1 / L_inv^2), and its closed-form flow [`LieFlowDs::flow`] (also as a [`crate::Flow`],
+/// with the exact sensitivity and proven window bounds).
 ///
 /// # Examples
 /// ```
@@ -464,6 +467,8 @@ pub struct LieFlowDs {
     bijection: LieBijection,
     rate: f64,
     certificate: StabilityCertificate<6>,
+    /// [`LieBijection::inverse_second_derivative_bound`], for the flow's window bounds.
+    inverse_curvature: f64,
 }
 
 impl LieFlowDs {
@@ -483,10 +488,17 @@ impl LieFlowDs {
             2.0 * rate,
             1.0 / (l_inv * l_inv),
         )?;
+        let inverse_curvature = bijection.inverse_second_derivative_bound();
+        if !inverse_curvature.is_finite() {
+            return Err(Error::NotFinite {
+                what: "second-derivative bound of the LieFlow inverse",
+            });
+        }
         Ok(Self {
             bijection,
             rate,
             certificate,
+            inverse_curvature,
         })
     }
 

@@ -5,6 +5,7 @@
 mod bad_input;
 mod latent;
 mod lieflow;
+mod lieflow_flow;
 mod lpv;
 mod neural;
 mod new_ds;

@@ -1,0 +1,118 @@
+//! The LieFlow DS as a `Flow`: the sensitivity against central differences of the flow, the
+//! window bounds on sampled windows of random weights, the flow's semigroup property and the
+//! sampled flow.
+
+use super::lieflow::random_parameters;
+use ds_models::lieflow::LieFlowDs;
+use ds_models::{DynamicalSystem, Flow};
+use nalgebra::Vector6;
+use rand::{rngs::SmallRng, Rng, SeedableRng};
+
+fn state(rng: &mut SmallRng) -> Vector6<f64> {
+    Vector6::from_fn(|k, _| {
+        if k < 3 {
+            rng.random_range(-0.4..0.4)
+        } else {
+            rng.random_range(-2.0..2.0)
+        }
+    })
+}
+
+#[test]
+fn sensitivity_matches_central_differences_of_the_flow() {
+    let mut rng = SmallRng::seed_from_u64(21);
+    let mut worst: f64 = 0.0;
+    for seed in 0..4 {
+        let ds = LieFlowDs::new(random_parameters(100 + seed)).unwrap();
+        for _ in 0..50 {
+            let x = state(&mut rng);
+            let tau = rng.random_range(0.0..6.0);
+            let (xt, s) = ds.flow_and_sensitivity(&x, tau);
+            assert!((xt - Flow::flow(&ds, &x, tau)).norm() < 1e-14);
+            assert!((s - ds.sensitivity(&x, tau)).norm() == 0.0);
+            let h = 1e-6;
+            for c in 0..6 {
+                let mut e = Vector6::zeros();
+                e[c] = h;
+                let fd =
+                    (Flow::flow(&ds, &(x + e), tau) - Flow::flow(&ds, &(x - e), tau)) / (2.0 * h);
+                let err = (fd - s.column(c)).norm() / (1.0 + s.column(c).norm());
+                worst = worst.max(err);
+            }
+        }
+        // S(0) = I.
+        let x = state(&mut rng);
+        assert!((ds.sensitivity(&x, 0.0) - nalgebra::Matrix6::identity()).norm() < 1e-12);
+    }
+    assert!(worst < 1e-7, "worst relative error {worst:e}");
+}
+
+/// On random windows of random weights, at 400 points of [0, w]: ||phi_s(y) - y|| <= radius,
+/// ||f(phi_s y)|| <= speed and ||J_f f|| (the path's exact acceleration) <= acceleration.
+#[test]
+fn window_bounds_hold_on_sampled_windows() {
+    let mut rng = SmallRng::seed_from_u64(22);
+    let (mut ratio_r, mut ratio_f, mut ratio_a) = (0.0f64, 0.0f64, 0.0f64);
+    for seed in 0..6 {
+        let ds = LieFlowDs::new(random_parameters(200 + seed)).unwrap();
+        let scale = ds.time_scale();
+        assert_eq!(scale, 1.0 / ds.rate());
+        for _ in 0..60 {
+            let y = state(&mut rng) * rng.random_range(0.01..2.0);
+            let width = scale * rng.random_range(0.001..3.0);
+            let window = ds.window(&y, width);
+            assert!(window.radius.is_finite() && window.acceleration.is_finite());
+            for k in 0..=400 {
+                let s = width * k as f64 / 400.0;
+                let z = Flow::flow(&ds, &y, s);
+                let (f, j) = ds.velocity_and_jacobian(&z);
+                let r = (z - y).norm();
+                let a = (j * f).norm();
+                assert!(r <= window.radius + 1e-13, "radius {r} > {}", window.radius);
+                assert!(
+                    f.norm() <= window.speed,
+                    "speed {} > {}",
+                    f.norm(),
+                    window.speed
+                );
+                assert!(
+                    a <= window.acceleration,
+                    "acceleration {a} > {}",
+                    window.acceleration
+                );
+                ratio_r = ratio_r.max(r / window.radius);
+                ratio_f = ratio_f.max(f.norm() / window.speed);
+                ratio_a = ratio_a.max(a / window.acceleration);
+            }
+        }
+    }
+    // Not vacuous (the bounds are global Lipschitz constants, so loose, but not absurdly).
+    assert!(
+        ratio_r > 1e-2 && ratio_f > 1e-2 && ratio_a > 1e-4,
+        "{ratio_r} {ratio_f} {ratio_a}"
+    );
+    // A non-finite state gives NaN bounds, which never certify.
+    let ds = LieFlowDs::new(random_parameters(1)).unwrap();
+    assert!(ds.window(&Vector6::repeat(f64::NAN), 1.0).radius.is_nan());
+}
+
+#[test]
+fn flow_composes_and_samples_agree() {
+    let mut rng = SmallRng::seed_from_u64(23);
+    let ds = LieFlowDs::new(random_parameters(300)).unwrap();
+    for _ in 0..500 {
+        let x = state(&mut rng);
+        let (s, t) = (rng.random_range(0.0..4.0), rng.random_range(0.0..4.0));
+        let twice = Flow::flow(&ds, &Flow::flow(&ds, &x, s), t);
+        let once = Flow::flow(&ds, &x, s + t);
+        assert!((twice - once).norm() < 1e-11, "{}", (twice - once).norm());
+    }
+    let x = state(&mut rng);
+    let mut seen = 0;
+    ds.sample_flow(&x, 0.3, 20, &mut |k, y| {
+        assert!((y - Flow::flow(&ds, &x, k as f64 * 0.3)).norm() < 1e-12);
+        seen += 1;
+        std::ops::ControlFlow::Continue(())
+    });
+    assert_eq!(seen, 20);
+}
