@@ -9,7 +9,7 @@ use std::path::Path;
 const ALLOWED: &[(&str, &[&str])] = &[
     ("geometry", &[]),
     ("ds-models", &[]),
-    ("reach-value", &["geometry", "ds-models"]),
+    ("reach-value", &["geometry", "ds-models", "se3"]),
     ("safety-qp", &["geometry", "ds-models", "reach-value"]),
     ("closed-loop", &["geometry", "ds-models", "safety-qp"]),
     ("datasets", &[]),

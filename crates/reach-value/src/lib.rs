@@ -18,6 +18,9 @@
 //! - the diffeomorphic latent-space DS: [`LatentValue`], closed form in latent coordinates
 //!   ([`LatentCertificate`]) on a sound latent image of the obstacle ([`LatentCircle`]; Sec.
 //!   "Latent-Space DS");
+//! - an SE(3) policy on its goal chart (the paper's Sec. "SE(3) Reachability"): any of the above
+//!   with [`ChartSafety`], a position-space obstacle read through the end-effector position
+//!   p(x_hat) of the chart, e.g. [`ClosedFormValue`] or [`SoftminValue`] of the LieFlow DS;
 //! - several obstacles of one DS on one shared rollout: [`RolloutValues`], each obstacle's V_i
 //!   bit for bit its own [`RolloutValue`]'s, at the cost of one integration (docs/math.md, "One
 //!   rollout for k obstacles").
@@ -61,6 +64,7 @@
 #[doc = include_str!("../../../README.md")]
 struct ReadmeExample;
 
+mod chart;
 mod closed_form;
 mod error;
 mod horizon;
@@ -76,6 +80,7 @@ mod search;
 mod shared;
 mod softmin;
 
+pub use chart::ChartSafety;
 pub use closed_form::{ClosedFormSettings, ClosedFormValue, MAX_GRID_INTERVALS, MAX_REFINEMENTS};
 pub use error::Error;
 pub use horizon::{BoundHorizon, Horizon, HorizonCap, HorizonRule, HorizonTime};

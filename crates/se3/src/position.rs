@@ -98,7 +98,7 @@ pub fn chart_position_and_jacobian(
     jacobian
         .fixed_view_mut::<3, 3>(0, 3)
         .copy_from(&(r * d_phi));
-    (r * local + goal.translation.vector, jacobian)
+    (goal.rotation * local + goal.translation.vector, jacobian)
 }
 
 /// A bound of ||dp / dx_hat||_2 at every chart point whose translation part has norm at most

@@ -70,7 +70,7 @@ fn position_is_the_translation_of_goal_times_exp() {
             "angle {angle}: {p} vs {expected}"
         );
         let (q, _) = chart_position_and_jacobian(&g, &x);
-        assert!((q - p).norm() < 1e-14);
+        assert_eq!(q, p);
         let chart = GoalChart::new(g).unwrap();
         assert!((chart.position(&x).unwrap() - p).norm() == 0.0);
     }
