@@ -467,8 +467,6 @@ pub struct LieFlowDs {
     bijection: LieBijection,
     rate: f64,
     certificate: StabilityCertificate<6>,
-    /// [`LieBijection::inverse_second_derivative_bound`], for the flow's window bounds.
-    inverse_curvature: f64,
 }
 
 impl LieFlowDs {
@@ -488,17 +486,10 @@ impl LieFlowDs {
             2.0 * rate,
             1.0 / (l_inv * l_inv),
         )?;
-        let inverse_curvature = bijection.inverse_second_derivative_bound();
-        if !inverse_curvature.is_finite() {
-            return Err(Error::NotFinite {
-                what: "second-derivative bound of the LieFlow inverse",
-            });
-        }
         Ok(Self {
             bijection,
             rate,
             certificate,
-            inverse_curvature,
         })
     }
 

@@ -11,33 +11,57 @@ use std::ops::ControlFlow;
 const ROUNDING: f64 = 1e-9;
 
 impl LieBijection {
-    /// A global bound M of the second derivative of psi^-1: ||D^2 psi^-1(y)[v, v]|| <= M ||v||^2
-    /// for every y and v (docs/math.md, "SE(3) LieFlow: flow, sensitivity and window bounds").
-    /// psi^-1 applies the inverse layers h_k(w) = Q_k^T (a - t_k(b), b) from the last to the first,
-    /// then S; each has ||D h_k|| <= L_k = (1 + 3 tol) (G_k + sqrt(G_k^2 + 4)) / 2 and
-    /// ||D^2 h_k[v, v]|| <= M_k ||v||^2, M_k = (1 + 3 tol) sum_j ||w_j|| ||omega_j||^2, and a
-    /// composition h o g has ||D^2(h o g)|| <= M_h L_g^2 + L_h M_g. Rounded up by a relative
-    /// 1e-12. Loops over every feature: compute it once.
-    pub fn inverse_second_derivative_bound(&self) -> f64 {
+    /// Bounds (L, M) of ||D psi^-1|| and of the second derivative, ||D^2 psi^-1(u)[v, v]|| <=
+    /// M ||v||^2, over the latent ball B(`centre`, `radius`) (docs/math.md, "SE(3) LieFlow: flow,
+    /// sensitivity and window bounds"). The ball is pushed through the inverse layers
+    /// h_k(w) = Q_k^T (a - t_k(b), b), last layer first: on a ball of radius r around w_c,
+    /// ||T_k'(b)|| <= g = min(||T_k'(b_c)||_F + K_k r, G_k) with K_k = sum_j ||w_j|| ||omega_j||^2
+    /// (the Lipschitz constant of T_k'), so h_k is L_k = (1 + 3 tol) (g + sqrt(g^2 + 4)) / 2
+    /// Lipschitz there and maps the ball into B(h_k(w_c), L_k r); ||D^2 h_k|| <= (1 + 3 tol) K_k,
+    /// and a composition h o g has ||D^2(h o g)|| <= M_h L_g^2 + L_h M_g. Both are multiplied by
+    /// max S and rounded up by a relative 1e-9. NaN for a non-finite centre.
+    pub fn inverse_bounds_on_ball(&self, centre: &Vector6<f64>, radius: f64) -> (f64, f64) {
         let q = 1.0 + 3.0 * ORTHOGONALITY_TOLERANCE;
-        let norm3 = |v: &[f64; 3]| (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+        let mut z: [f64; 6] = std::array::from_fn(|k| centre[k] + self.offset[k]);
+        // Rounding of the pushed centres, as an absolute widening of the ball.
+        let mut r = radius.max(0.0) + 1e-12 * (1.0 + centre.norm());
         let (mut l, mut m) = (1.0f64, 0.0f64);
         for layer in self.layers.iter().rev() {
-            let lh = q * shear_norm(layer.slope_bound);
-            let mh = q * layer
-                .weights
+            let b = [z[3], z[4], z[5]];
+            let mut tp = layer.linear;
+            let mut k_sum = 0.0;
+            for ((om, &be), w) in layer
+                .frequencies
                 .iter()
-                .zip(&layer.frequencies)
-                .map(|(w, om)| {
-                    let o = norm3(om);
-                    norm3(w) * o * o
-                })
-                .sum::<f64>();
+                .zip(&layer.phases)
+                .zip(&layer.weights)
+            {
+                let arg = b[0] * om[0] + b[1] * om[1] + b[2] * om[2] + be;
+                let s = arg.sin();
+                for (row, wr) in tp.iter_mut().zip(w) {
+                    for (entry, oc) in row.iter_mut().zip(om) {
+                        *entry -= wr * s * oc;
+                    }
+                }
+                let o2 = om[0] * om[0] + om[1] * om[1] + om[2] * om[2];
+                k_sum += (w[0] * w[0] + w[1] * w[1] + w[2] * w[2]).sqrt() * o2;
+            }
+            let frobenius = tp.iter().flatten().map(|v| v * v).sum::<f64>().sqrt();
+            let g = (frobenius + k_sum * r).min(layer.slope_bound);
+            let lh = q * shear_norm(g);
+            let mh = q * k_sum;
             m = mh * l * l + lh * m;
             l *= lh;
+            r *= lh;
+            let t = layer.shift(&b);
+            for i in 0..3 {
+                z[i] -= t[i];
+            }
+            z = layer.unmix(&z);
         }
         let max = self.scales.iter().copied().fold(0.0, f64::max);
-        max * m * (1.0 + 1e-12)
+        let slack = 1.0 + ROUNDING;
+        (max * l * slack, max * m * slack)
     }
 
     /// psi^-1(y) with the conditioner input b_k of every layer at the point reached (the b half
@@ -66,20 +90,21 @@ impl LieBijection {
 }
 
 impl LieFlowDs {
-    /// The latent start psi(x) and its norm's window bounds (docs/math.md, "SE(3) LieFlow:
-    /// flow, sensitivity and window bounds").
+    /// The window bounds from the latent start u0 = psi(y) (docs/math.md, "SE(3) LieFlow: flow,
+    /// sensitivity and window bounds").
     #[inline]
-    fn window_of_latent(&self, latent_norm: f64, width: f64) -> FlowWindow {
-        let l_inv = self.bijection.inverse_lipschitz();
+    fn window_of_latent(&self, u0: &Vector6<f64>, width: f64) -> FlowWindow {
         let alpha = self.rate;
-        let n = latent_norm;
-        // 1 - e^{-alpha w}, without cancellation for small widths.
-        let shrink = -(-alpha * width.max(0.0)).exp_m1();
+        let n = u0.norm();
+        // 1 - e^{-alpha w}, without cancellation for small widths: the latent segment
+        // [e^{-alpha w} u0, u0] lies in the ball of this radius around u0.
+        let reach = n * -(-alpha * width.max(0.0)).exp_m1();
+        let (l, m) = self.bijection.inverse_bounds_on_ball(u0, reach);
         let slack = 1.0 + ROUNDING;
         FlowWindow {
-            radius: l_inv * n * shrink * slack,
-            speed: alpha * l_inv * n * slack,
-            acceleration: alpha * alpha * n * (self.inverse_curvature * n + l_inv) * slack,
+            radius: l * reach * slack,
+            speed: alpha * l * n * slack,
+            acceleration: alpha * alpha * n * (m * n + l) * slack,
         }
     }
 }
@@ -112,14 +137,14 @@ impl Flow<6> for LieFlowDs {
         (xt, s)
     }
 
-    /// For 0 <= s <= w, with n = ||psi(y)|| and L_inv the inverse Lipschitz bound, the path is
-    /// x(s) = psi^-1(u(s)), u(s) = e^{-alpha s} psi(y): radius L_inv n (1 - e^{-alpha w}),
-    /// speed alpha L_inv n, acceleration alpha^2 n (M n + L_inv) with M
-    /// [`LieBijection::inverse_second_derivative_bound`] (docs/math.md, "SE(3) LieFlow: flow,
+    /// For 0 <= s <= w, with u0 = psi(y), n = ||u0||, the path is x(s) = psi^-1(u(s)),
+    /// u(s) = e^{-alpha s} u0, inside the latent ball B(u0, rho), rho = n (1 - e^{-alpha w}); with
+    /// (L, M) [`LieBijection::inverse_bounds_on_ball`] of that ball: radius L rho, speed
+    /// alpha L n, acceleration alpha^2 n (M n + L) (docs/math.md, "SE(3) LieFlow: flow,
     /// sensitivity and window bounds"); each raised by a relative 1e-9 for rounding. NaN at a
     /// non-finite y (so never read as certified).
     fn window(&self, y: &Vector6<f64>, width: f64) -> FlowWindow {
-        self.window_of_latent(self.bijection.forward(y).norm(), width)
+        self.window_of_latent(&self.bijection.forward(y), width)
     }
 
     /// 1 / alpha: over that time the latent state shrinks by the factor e, so the window

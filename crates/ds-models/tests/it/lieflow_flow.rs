@@ -96,6 +96,34 @@ fn window_bounds_hold_on_sampled_windows() {
     assert!(ds.window(&Vector6::repeat(f64::NAN), 1.0).radius.is_nan());
 }
 
+/// The local bounds of psi^-1 on latent balls: ||D psi^-1|| at sampled points of the ball (the
+/// inverse of J_psi there) is below L, and L is below the global bound.
+#[test]
+fn inverse_bounds_on_latent_balls_hold() {
+    let mut rng = SmallRng::seed_from_u64(24);
+    let mut ratio: f64 = 0.0;
+    for seed in 0..4 {
+        let ds = LieFlowDs::new(random_parameters(400 + seed)).unwrap();
+        let psi = ds.bijection();
+        for _ in 0..100 {
+            let centre = Vector6::from_fn(|_, _| rng.random_range(-3.0..3.0));
+            let radius = rng.random_range(0.0..2.0);
+            let (l, m) = psi.inverse_bounds_on_ball(&centre, radius);
+            assert!(l <= psi.inverse_lipschitz() * (1.0 + 1e-6) && m.is_finite());
+            for _ in 0..20 {
+                let v: Vector6<f64> = Vector6::from_fn(|_, _| rng.random_range(-1.0..1.0));
+                let u = centre + v * (radius / v.norm().max(1.0));
+                let (_, j) = psi.forward_with_jacobian(&psi.inverse(&u));
+                let inverse: nalgebra::Matrix6<f64> = j.try_inverse().unwrap();
+                let norm = inverse.svd(false, false).singular_values[0];
+                assert!(norm <= l, "{norm} > {l}");
+                ratio = ratio.max(norm / l);
+            }
+        }
+    }
+    assert!(ratio > 0.1, "{ratio}");
+}
+
 #[test]
 fn flow_composes_and_samples_agree() {
     let mut rng = SmallRng::seed_from_u64(23);

@@ -12,6 +12,7 @@ mod latent;
 mod moving;
 mod neural;
 mod predicted;
+mod se3;
 mod settings;
 mod shared;
 mod soundness;

@@ -1,0 +1,313 @@
+//! The SE(3) certificate (the paper's Sec. "SE(3) Reachability"): the LieFlow DS on the goal
+//! chart with a 5 cm ball on the nominal end-effector path, read through `ChartSafety`. grad V
+//! against central differences; soundness on 10,000 random chart states against an independent
+//! RK4 integration of x_hat_dot = f(x_hat) (not the closed-form flow); the softmin below the exact
+//! V, and the exact V below the minimum over dense samples.
+
+use ds_models::lieflow::{LieCouplingParameters, LieFlowDs, LieFlowParameters};
+use ds_models::{DynamicalSystem, Flow};
+use geometry::{Ball, SafetyFunction};
+use nalgebra::{Isometry3, Matrix6, Translation3, UnitQuaternion, Vector6};
+use rand::{rngs::SmallRng, Rng, SeedableRng};
+use reach_value::{
+    ChartSafety, ClosedFormSettings, ClosedFormValue, HorizonCap, MinimiserKind, SoftminSettings,
+    SoftminValue, ValueFunction,
+};
+
+/// Valid LieFlow weights from a seed: `layers` coupling layers of `features` random-Fourier
+/// features, random orthogonal mixing (QR of a uniform matrix), small weights, attractor at the
+/// goal (x_hat = 0), scales 0.2 m and 1.5 rad, decay rate `rate`.
+pub fn lieflow_parameters(
+    seed: u64,
+    layers: usize,
+    features: usize,
+    rate: f64,
+) -> LieFlowParameters {
+    let mut rng = SmallRng::seed_from_u64(seed);
+    let layers = (0..layers)
+        .map(|_| {
+            let m = Matrix6::from_fn(|_, _| rng.random_range(-1.0..1.0));
+            let q = m.qr().q();
+            LieCouplingParameters {
+                mixing: (0..36).map(|k| q[(k / 6, k % 6)]).collect(),
+                frequencies: (0..3 * features)
+                    .map(|_| rng.random_range(-2.0..2.0))
+                    .collect(),
+                phases: (0..features)
+                    .map(|_| rng.random_range(0.0..std::f64::consts::TAU))
+                    .collect(),
+                weights: (0..3 * features)
+                    .map(|_| rng.random_range(-0.01..0.01))
+                    .collect(),
+                linear: (0..9).map(|_| rng.random_range(-0.05..0.05)).collect(),
+            }
+        })
+        .collect();
+    LieFlowParameters {
+        attractor: vec![0.0; 6],
+        scales: vec![0.2, 0.2, 0.2, 1.5, 1.5, 1.5],
+        layers,
+        rate,
+    }
+}
+
+/// The goal pose: 0.5 m in front of the base, 0.3 m up, the gripper pointing down.
+pub fn goal() -> Isometry3<f64> {
+    Isometry3::from_parts(
+        Translation3::new(0.5, 0.0, 0.3),
+        UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, 0.0),
+    )
+}
+
+/// The nominal start the obstacle is placed against.
+pub const START: [f64; 6] = [0.3, 0.2, -0.1, 0.8, -0.5, 0.3];
+
+/// The scene: the DS, and a 5 cm ball centred on the nominal end-effector path from [`START`],
+/// at its first point 15 cm from the start.
+pub fn scene(seed: u64, layers: usize, features: usize) -> (LieFlowDs, ChartSafety<Ball<3>>) {
+    let ds = LieFlowDs::new(lieflow_parameters(seed, layers, features, 1.0)).unwrap();
+    let x0 = Vector6::from_column_slice(&START);
+    let g = goal();
+    let p0 = se3::chart_position(&g, &x0);
+    let centre = (0..=2000)
+        .map(|k| se3::chart_position(&g, &Flow::flow(&ds, &x0, k as f64 * 0.005)))
+        .find(|p| (p - p0).norm() >= 0.15)
+        .unwrap();
+    assert!((centre - g.translation.vector).norm() > 0.1);
+    let ball = Ball::new(centre, 0.05).unwrap();
+    (ds, ChartSafety::new(g, ball).unwrap())
+}
+
+fn random_state(rng: &mut SmallRng) -> Vector6<f64> {
+    let start = Vector6::from_column_slice(&START);
+    if rng.random_bool(0.5) {
+        // Near the nominal start: many rollouts graze or cross the ball.
+        start
+            + Vector6::from_fn(|k, _| {
+                if k < 3 {
+                    rng.random_range(-0.15..0.15)
+                } else {
+                    rng.random_range(-0.5..0.5)
+                }
+            })
+    } else {
+        Vector6::from_fn(|k, _| {
+            if k < 3 {
+                rng.random_range(-0.5..0.5)
+            } else {
+                rng.random_range(-1.5..1.5)
+            }
+        })
+    }
+}
+
+fn rk4_step(ds: &LieFlowDs, x: &Vector6<f64>, dt: f64) -> Vector6<f64> {
+    let k1 = ds.velocity(x);
+    let k2 = ds.velocity(&(x + 0.5 * dt * k1));
+    let k3 = ds.velocity(&(x + 0.5 * dt * k2));
+    let k4 = ds.velocity(&(x + dt * k3));
+    x + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+}
+
+/// The minimum of h(p) along an independent RK4 integration of x_hat_dot = f(x_hat) over
+/// [0, t_end]: steps of at most 0.05 s and of half of h over the end-effector speed (so the
+/// position moves less than half its clearance per step), and every local minimum of the
+/// samples, and the first and last steps, re-integrated with 200 substeps.
+fn rk4_minimum(ds: &LieFlowDs, h: &ChartSafety<Ball<3>>, x0: &Vector6<f64>, t_end: f64) -> f64 {
+    let mut x = *x0;
+    let mut t = 0.0;
+    let mut min = h.value(&x);
+    // (state, h, step) of the two previous samples.
+    let mut before: Option<(Vector6<f64>, f64, f64)> = None;
+    let mut last = (x, min, 0.0);
+    let refine = |start: &Vector6<f64>, span: f64| {
+        let mut y = *start;
+        let mut m = h.value(&y);
+        for _ in 0..200 {
+            y = rk4_step(ds, &y, span / 200.0);
+            m = m.min(h.value(&y));
+        }
+        m
+    };
+    while t < t_end {
+        let f = ds.velocity(&x);
+        let (_, dp) = se3::chart_position_and_jacobian(h.goal(), &x);
+        let speed = (dp * f).norm();
+        let clearance = h.value(&x).max(0.0);
+        let dt = (0.5 * clearance / (speed + 1e-12))
+            .clamp(2e-4, 0.05)
+            .min(t_end - t);
+        x = rk4_step(ds, &x, dt);
+        t += dt;
+        let hx = h.value(&x);
+        min = min.min(hx);
+        if before.is_none() || t >= t_end {
+            // The first and the last step have no sample on one side: re-integrate them.
+            min = min.min(refine(&last.0, dt));
+        }
+        if let Some((xb, hb, _)) = before {
+            // A local minimum of the samples at `last`: re-integrate from the sample before it
+            // to this one.
+            if last.1 <= hb && last.1 <= hx {
+                min = min.min(refine(&xb, last.2 + dt));
+            }
+        }
+        before = Some(last);
+        last = (x, hx, dt);
+    }
+    min
+}
+
+#[test]
+fn gradient_matches_central_differences() {
+    let (ds, h) = scene(1, 6, 10);
+    let v = ClosedFormValue::new(&ds, &h, ClosedFormSettings::default()).unwrap();
+    let mut rng = SmallRng::seed_from_u64(2);
+    let mut checked = [0usize; 2];
+    for _ in 0..400 {
+        let x = random_state(&mut rng);
+        let s = v.evaluate(&x).unwrap();
+        let index = match s.minimiser.kind {
+            MinimiserKind::Interior if !s.minimiser.tie && !s.minimiser.head_on => 0,
+            MinimiserKind::Start => 1,
+            _ => continue,
+        };
+        let step = 1e-6;
+        let mut smooth = true;
+        let mut fd = Vector6::zeros();
+        for c in 0..6 {
+            let mut e = Vector6::zeros();
+            e[c] = step;
+            let plus = v.evaluate(&(x + e)).unwrap().value;
+            let minus = v.evaluate(&(x - e)).unwrap().value;
+            // A kink or a switch of minimiser inside the stencil: skip the state.
+            if ((plus - s.value) - (s.value - minus)).abs() > 1e-8 {
+                smooth = false;
+            }
+            fd[c] = (plus - minus) / (2.0 * step);
+        }
+        if !smooth {
+            continue;
+        }
+        let err = (fd - s.gradient).norm() / (1.0 + s.gradient.norm());
+        assert!(
+            err < 1e-5,
+            "{:?} at {x:?}: {fd:?} vs {:?}",
+            s.minimiser,
+            s.gradient
+        );
+        checked[index] += 1;
+    }
+    eprintln!("se3 gradient: {checked:?} (interior, start) states checked");
+    assert!(checked[0] >= 100 && checked[1] >= 1, "{checked:?}");
+}
+
+/// V >= 0 implies the RK4 rollout keeps the end-effector outside the ball, over the horizon and
+/// 2 s beyond; the exact V agrees with the RK4 minimum where it is not capped; and the share of
+/// reference-safe states that V calls unsafe is reported.
+#[test]
+fn soundness_on_10000_random_chart_states() {
+    let (ds, h) = scene(3, 6, 10);
+    let v = ClosedFormValue::new(&ds, &h, ClosedFormSettings::default()).unwrap();
+    let mut rng = SmallRng::seed_from_u64(4);
+    let (mut safe_ref, mut unsafe_ref, mut false_unsafe, mut bound) = (0, 0, 0, 0);
+    let mut worst_gap: f64 = 0.0;
+    for _ in 0..10_000 {
+        let x = random_state(&mut rng);
+        let s = v.evaluate(&x).unwrap();
+        let reference = rk4_minimum(&ds, &h, &x, s.horizon + 2.0);
+        if s.minimiser.kind == MinimiserKind::Bound {
+            bound += 1;
+        }
+        if reference < -1e-7 {
+            unsafe_ref += 1;
+            assert!(
+                s.value < 0.0,
+                "false safe: V = {} at {x:?}, RK4 minimum {reference}",
+                s.value
+            );
+        } else {
+            safe_ref += 1;
+            if s.value < 0.0 {
+                false_unsafe += 1;
+            }
+        }
+        if s.minimiser.kind != MinimiserKind::Capped
+            && s.minimiser.kind != MinimiserKind::Bound
+            && s.value < v.cap() - 1e-3
+        {
+            // V is attained on the rollout; the reference samples it finely.
+            worst_gap = worst_gap.max((s.value - reference).abs());
+        }
+    }
+    eprintln!(
+        "se3 soundness: {safe_ref} reference-safe, {unsafe_ref} reference-unsafe, {false_unsafe} \
+         safe states called unsafe ({:.3}%), {bound} bounds, worst V - RK4 minimum {worst_gap:e}",
+        100.0 * false_unsafe as f64 / safe_ref.max(1) as f64
+    );
+    assert!(
+        unsafe_ref >= 500 && safe_ref >= 500,
+        "{safe_ref} {unsafe_ref}"
+    );
+    assert!(
+        worst_gap < 1e-6,
+        "V differs from the RK4 minimum by {worst_gap}"
+    );
+}
+
+/// The softmin's V (softmin minus its sampling gap) is at most the exact uncapped V, and the
+/// exact V at most the minimum of h over 4,000 samples of the window.
+#[test]
+fn softmin_below_exact_and_exact_below_dense_samples() {
+    let (ds, h) = scene(5, 6, 10);
+    let settings = ClosedFormSettings::default().with_cap(HorizonCap::Off);
+    let exact = ClosedFormValue::new(&ds, &h, settings).unwrap();
+    let soft = SoftminValue::new(&ds, &h, SoftminSettings::default()).unwrap();
+    let mut rng = SmallRng::seed_from_u64(6);
+    let mut worst_soft: f64 = f64::NEG_INFINITY;
+    let mut bounds = 0;
+    for _ in 0..300 {
+        let x = random_state(&mut rng);
+        let e = exact.evaluate(&x).unwrap();
+        let s = soft.evaluate(&x).unwrap();
+        // A bound (the search gave up part of the window) lies below the rollout minimum too.
+        if e.minimiser.kind != MinimiserKind::Bound {
+            assert!(
+                s.value <= e.value + 1e-9,
+                "softmin {} > exact {}",
+                s.value,
+                e.value
+            );
+            worst_soft = worst_soft.max(s.value - e.value);
+        }
+        let n = 4000;
+        let dense = (0..=n)
+            .map(|k| h.value(&Flow::flow(&ds, &x, e.horizon * k as f64 / n as f64)))
+            .fold(f64::INFINITY, f64::min);
+        assert!(e.value <= dense + 1e-9, "exact {} > dense {dense}", e.value);
+        assert!((e.horizon - s.horizon).abs() < 1e-12);
+        let bracket = soft.bracket(&x).unwrap();
+        assert!(
+            bracket.lower_bound <= dense + 1e-9,
+            "{bracket:?} dense {dense}"
+        );
+        if e.minimiser.kind == MinimiserKind::Bound {
+            bounds += 1;
+        }
+    }
+    eprintln!("se3 softmin: {bounds} of 300 exact values are bounds");
+    assert!(worst_soft <= 1e-9);
+}
+
+/// Assumption 3 through the chart: an obstacle at the goal position is refused.
+#[test]
+fn an_obstacle_at_the_goal_is_refused() {
+    let (ds, h) = scene(7, 4, 8);
+    let at_goal = h.with_shape(Ball::new(goal().translation.vector, 0.05).unwrap());
+    assert!(matches!(
+        ClosedFormValue::new(&ds, &at_goal, ClosedFormSettings::default()),
+        Err(reach_value::Error::AttractorNotClear { .. })
+    ));
+    let mut v = ClosedFormValue::new(&ds, h, ClosedFormSettings::default()).unwrap();
+    assert!(v.set_safety(at_goal).is_err());
+}
