@@ -80,6 +80,19 @@ impl<S> ChartSafety<S> {
         }
     }
 
+    /// The base-frame twist (p_dot, w) the robot takes for a chart velocity `x_hat_dot` at
+    /// `x_hat` (e.g. a filter's command f + u on this chart): `se3::GoalChart::base_twist` of the
+    /// goal. Its linear part is the end-effector velocity dp/dx_hat x_hat_dot, the motion of the
+    /// point this safety function measures. [`Error::NotFinite`] for a non-finite input.
+    pub fn base_twist(
+        &self,
+        x_hat: &Vector6<f64>,
+        x_hat_dot: &Vector6<f64>,
+    ) -> Result<se3::BaseTwist, Error> {
+        let chart = se3::GoalChart::new(self.goal).map_err(chart_error)?;
+        chart.base_twist(x_hat, x_hat_dot).map_err(chart_error)
+    }
+
     /// The image ball of the chart ball B(centre, radius): its centre p(centre), its radius L r
     /// (with rounding slack) and the translation reach m = ||rho_c|| + r.
     #[inline]
@@ -97,6 +110,15 @@ impl<S> ChartSafety<S> {
             POSITION_ROUNDING * (1.0 + p.norm() + self.goal.translation.vector.norm() + reach);
         let image = se3::position_lipschitz(reach) * radius * (1.0 + RADIUS_ROUNDING) + slack;
         Some((p, image, reach))
+    }
+}
+
+fn chart_error(e: se3::Error) -> Error {
+    match e {
+        se3::Error::NotFinite { what } => Error::NotFinite { what },
+        _ => Error::NotFinite {
+            what: "goal chart input",
+        },
     }
 }
 
@@ -198,6 +220,32 @@ mod tests {
                 );
             }
         }
+    }
+
+    /// The twist's linear part is the end-effector velocity Dp x_hat_dot (the position Jacobian and
+    /// the chart's twist map agree), and the angular part has the norm of the rotation rate.
+    #[test]
+    fn base_twist_moves_the_measured_point() {
+        let mut rng = SmallRng::seed_from_u64(33);
+        for _ in 0..500 {
+            let h = chart(&mut rng);
+            let x = point(&mut rng);
+            let v = point(&mut rng);
+            let twist = h.base_twist(&x, &v).unwrap();
+            let (_, dp) = se3::chart_position_and_jacobian(h.goal(), &x);
+            assert!((twist.linear - dp * v).norm() < 1e-12 * (1.0 + v.norm()));
+            // Against the differentiated pose path H_o Exp(x + t v).
+            let t = 1e-6;
+            let pose = |s: f64| h.goal() * se3::exp(&(x + v * s));
+            let dq = pose(t).rotation * pose(-t).rotation.inverse();
+            let w = dq.scaled_axis() / (2.0 * t);
+            assert!((twist.angular - w).norm() < 1e-6 * (1.0 + v.norm()));
+        }
+        let h = chart(&mut rng);
+        assert!(matches!(
+            h.base_twist(&Vector6::zeros(), &Vector6::repeat(f64::NAN)),
+            Err(Error::NotFinite { .. })
+        ));
     }
 
     /// The ball bound is never above h at sampled points of random chart balls, and the
