@@ -7,6 +7,9 @@ use crate::{Flow, FlowWindow};
 use nalgebra::{Matrix6, Vector6};
 use std::ops::ControlFlow;
 
+/// The flow's time scale in units of 1 / alpha ([`Flow::time_scale`]).
+const TIME_SCALE_FRACTION: f64 = 0.125;
+
 /// Relative slack on every window bound, for the rounding of psi(y) and of the bounds.
 const ROUNDING: f64 = 1e-9;
 
@@ -147,11 +150,13 @@ impl Flow<6> for LieFlowDs {
         self.window_of_latent(&self.bijection.forward(y), width)
     }
 
-    /// 1 / alpha: over that time the latent state shrinks by the factor e, so the window
-    /// bounds, taken at an interval's start, overstate the motion of its end by at most that
-    /// factor (docs/math.md, "SE(3) LieFlow: flow, sensitivity and window bounds").
+    /// 1 / (8 alpha): over that time the latent state shrinks by at most e^{-1/8} (12%), so the
+    /// window bounds, taken at an interval's start, overstate the motion of its end by little,
+    /// and an interval's bend bound (dominated by the second-derivative term, which is loose)
+    /// leaves the search few marching steps per interval (docs/math.md, "SE(3) LieFlow: flow,
+    /// sensitivity and window bounds").
     fn time_scale(&self) -> f64 {
-        1.0 / self.rate
+        TIME_SCALE_FRACTION / self.rate
     }
 
     /// psi(x) once, then psi^-1 of each latent sample: half the work of a flow per sample.

@@ -56,10 +56,10 @@ fn window_bounds_hold_on_sampled_windows() {
     for seed in 0..6 {
         let ds = LieFlowDs::new(random_parameters(200 + seed)).unwrap();
         let scale = ds.time_scale();
-        assert_eq!(scale, 1.0 / ds.rate());
+        assert_eq!(scale, 0.125 / ds.rate());
         for _ in 0..60 {
             let y = state(&mut rng) * rng.random_range(0.01..2.0);
-            let width = scale * rng.random_range(0.001..3.0);
+            let width = scale * rng.random_range(0.001..24.0);
             let window = ds.window(&y, width);
             assert!(window.radius.is_finite() && window.acceleration.is_finite());
             for k in 0..=400 {
