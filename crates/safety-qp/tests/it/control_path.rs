@@ -600,3 +600,75 @@ proptest! {
         }
     }
 }
+
+/// The SE(3) certificate on the goal chart (issue 14): the LieFlow DS's closed-form and softmin
+/// values through `ChartSafety`, and a `BarrierFilter` tick at N = 6, allocate nothing.
+#[test]
+fn se3_certificate_allocates_nothing() {
+    use ds_models::lieflow::{LieCouplingParameters, LieFlowDs, LieFlowParameters};
+    use nalgebra::{Isometry3, Matrix6, Translation3, UnitQuaternion, Vector6};
+    use reach_value::ChartSafety;
+    let mut rng = SmallRng::seed_from_u64(61);
+    let layers = (0..4)
+        .map(|_| {
+            let q = Matrix6::from_fn(|_, _| rng.random_range(-1.0..1.0))
+                .qr()
+                .q();
+            LieCouplingParameters {
+                mixing: (0..36).map(|k| q[(k / 6, k % 6)]).collect(),
+                frequencies: (0..24).map(|_| rng.random_range(-2.0..2.0)).collect(),
+                phases: (0..8)
+                    .map(|_| rng.random_range(0.0..std::f64::consts::TAU))
+                    .collect(),
+                weights: (0..24).map(|_| rng.random_range(-0.01..0.01)).collect(),
+                linear: (0..9).map(|_| rng.random_range(-0.05..0.05)).collect(),
+            }
+        })
+        .collect();
+    let ds = LieFlowDs::new(LieFlowParameters {
+        attractor: vec![0.0; 6],
+        scales: vec![0.2, 0.2, 0.2, 1.5, 1.5, 1.5],
+        layers,
+        rate: 1.0,
+    })
+    .unwrap();
+    let goal = Isometry3::from_parts(
+        Translation3::new(0.5, 0.0, 0.3),
+        UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, 0.0),
+    );
+    let start = Vector6::new(0.3, 0.2, -0.1, 0.8, -0.5, 0.3);
+    let chart = ChartSafety::new(
+        goal,
+        Ball::new(Vector3::new(0.75, 0.1, 0.35), 0.05).unwrap(),
+    )
+    .unwrap();
+    let closed = ClosedFormValue::new(&ds, &chart, ClosedFormSettings::default()).unwrap();
+    let softmin =
+        SoftminValue::new(&ds, &chart, SoftminSettings::default().with_samples(50)).unwrap();
+    let filter = BarrierFilter::new(
+        vec![ClosedFormValue::new(&ds, &chart, ClosedFormSettings::default()).unwrap()],
+        BarrierSettings::default(),
+    )
+    .unwrap();
+    let xs: Vec<Vector6<f64>> = (0..8)
+        .map(|_| start + Vector6::from_fn(|_, _| rng.random_range(-0.2..0.2)))
+        .collect();
+    assert_eq!(
+        count(&xs, |x| {
+            let _ = closed.evaluate(x).unwrap();
+        }),
+        0
+    );
+    assert_eq!(
+        count(&xs, |x| {
+            let _ = softmin.evaluate(x).unwrap();
+        }),
+        0
+    );
+    assert_eq!(
+        count(&xs, |x| {
+            let _ = filter.filter(x).unwrap();
+        }),
+        0
+    );
+}
