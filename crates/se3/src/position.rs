@@ -17,7 +17,8 @@ const SERIES_TERMS: usize = 16;
 /// The coefficients of J_l(phi) rho = rho + a phi x rho + b phi x (phi x rho) and of its
 /// derivative in phi, as functions of theta^2 = |phi|^2:
 /// a = (1 - cos t) / t^2, b = (t - sin t) / t^3, a'(t) / t and b'(t) / t, with
-/// a'(t) / t = (t sin t - 2 (1 - cos t)) / t^4 and b'(t) / t = (t (1 - cos t) - 3 (t - sin t)) / t^5.
+/// a'(t) / t = (t sin t - 2 (1 - cos t)) / t^4 and
+/// b'(t) / t = (t (1 - cos t) - 3 (t - sin t)) / t^5.
 /// Below [`SERIES_THRESHOLD_SQUARED`] all four come from their series
 /// a = sum_k (-1)^k t^2k / (2k + 2)!, b = sum_k (-1)^k t^2k / (2k + 3)!,
 /// a'/t = sum_{k>=1} (-1)^k 2k t^(2k-2) / (2k + 2)! = -1/12 + t^2/180 - t^4/6720 + ...,

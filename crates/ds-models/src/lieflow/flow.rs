@@ -1,5 +1,6 @@
 //! The closed-form flow of the LieFlow DS as a [`Flow`]: the sensitivity, the window bounds the
-//! minimum search certifies with, and the time scale (docs/math.md, "SE(3) LieFlow").
+//! minimum search certifies with, and the time scale (docs/math.md, "LieFlow flow and window
+//! bounds").
 
 use super::{shear_norm, LieBijection, LieFlowDs, MAX_LIE_LAYERS, ORTHOGONALITY_TOLERANCE};
 use crate::{Flow, FlowWindow};
@@ -14,7 +15,8 @@ const ROUNDING: f64 = 1e-9;
 
 impl LieBijection {
     /// Bounds (L, M) of ||D psi^-1|| and of the second derivative, ||D^2 psi^-1(u)[v, v]|| <=
-    /// M ||v||^2, over the latent ball B(`centre`, `radius`) (docs/math.md, "SE(3) LieFlow").
+    /// M ||v||^2, over the latent ball B(`centre`, `radius`) (docs/math.md, "LieFlow flow and
+    /// window bounds").
     /// The ball is pushed through the inverse layers h_k(w) = Q_k^T (a - t_k(b), b), last layer
     /// first: on a ball of radius r around w_c,
     /// ||T_k'(b)|| <= g = min(||T_k'(b_c)||_F + K_k r, G_k) with K_k = sum_j ||w_j|| ||omega_j||^2
@@ -92,7 +94,8 @@ impl LieBijection {
 }
 
 impl LieFlowDs {
-    /// The window bounds from the latent start u0 = psi(y) (docs/math.md, "SE(3) LieFlow").
+    /// The window bounds from the latent start u0 = psi(y) (docs/math.md, "LieFlow flow and
+    /// window bounds").
     #[inline]
     fn window_of_latent(&self, u0: &Vector6<f64>, width: f64) -> FlowWindow {
         let alpha = self.rate;
@@ -141,7 +144,8 @@ impl Flow<6> for LieFlowDs {
     /// For 0 <= s <= w, with u0 = psi(y), n = ||u0||, the path is x(s) = psi^-1(u(s)),
     /// u(s) = e^{-alpha s} u0, inside the latent ball B(u0, rho), rho = n (1 - e^{-alpha w}); with
     /// (L, M) [`LieBijection::inverse_bounds_on_ball`] of that ball: radius L rho, speed
-    /// alpha L n, acceleration alpha^2 n (M n + L) (docs/math.md, "SE(3) LieFlow"); each raised
+    /// alpha L n, acceleration alpha^2 n (M n + L) (docs/math.md, "LieFlow flow and window
+    /// bounds"); each raised
     /// by a relative 1e-9 for rounding. NaN at a non-finite y (so never read as certified).
     fn window(&self, y: &Vector6<f64>, width: f64) -> FlowWindow {
         self.window_of_latent(&self.bijection.forward(y), width)
@@ -150,7 +154,8 @@ impl Flow<6> for LieFlowDs {
     /// 1 / (8 alpha): over that time the latent state shrinks by at most e^{-1/8} (12%), so the
     /// window bounds, taken at an interval's start, overstate the motion of its end by little,
     /// and an interval's bend bound (dominated by the second-derivative term, which is loose)
-    /// leaves the search few marching steps per interval (docs/math.md, "SE(3) LieFlow").
+    /// leaves the search few marching steps per interval (docs/math.md, "LieFlow flow and window
+    /// bounds").
     fn time_scale(&self) -> f64 {
         TIME_SCALE_FRACTION / self.rate
     }
