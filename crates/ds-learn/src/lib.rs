@@ -78,7 +78,7 @@ pub use gmm::{fit_gmm, select_gmm, Gmm, GmmSettings, MAX_COMPONENTS, MAX_EM_ITER
 pub use latent::{fit_latent_ds, LatentFit, LatentProgress, LatentSettings};
 pub use lieflow::{
     chart_trajectories, evaluate_lieflow, fit_lieflow, goal_pose, LieFlowFit, LieFlowProgress,
-    LieFlowSettings, PoseEvaluation,
+    LieFlowSettings, PoseEvaluation, MAX_CHART_ANGLE, SETTLING_WINDOW,
 };
 pub use lpv::{
     fit_lpvds, ClusterFeatures, LpvFit, LpvSettings, Stage, Trajectory, MAX_CANDIDATES,
