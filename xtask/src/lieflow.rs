@@ -10,7 +10,7 @@ use ds_learn::{
     PoseEvaluation,
 };
 use ds_models::lieflow::{MAX_LIE_FEATURES, MAX_LIE_LAYERS};
-use nalgebra::{Isometry3, Translation3};
+use nalgebra::Isometry3;
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -44,16 +44,7 @@ struct SkillFile<'a> {
 /// A skill's demonstrations as poses (metres).
 fn poses(skill: &str, source: &Source) -> Result<Vec<Vec<Isometry3<f64>>>> {
     let (demos, _) = load_clfd(skill, source).with_context(|| format!("loading CLFD {skill}"))?;
-    Ok(demos
-        .iter()
-        .map(|d| {
-            d.positions
-                .iter()
-                .zip(&d.orientations)
-                .map(|(p, q)| Isometry3::from_parts(Translation3::from(*p), *q))
-                .collect()
-        })
-        .collect())
+    Ok(demos.iter().map(|d| d.poses()).collect())
 }
 
 /// Trains on a skill, reporting progress on stderr every `report` steps (0: never); returns the

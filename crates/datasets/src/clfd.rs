@@ -2,7 +2,7 @@
 
 use crate::source::{Dataset, Provenance, Source};
 use crate::{npy, Error};
-use nalgebra::{Quaternion, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion, Vector3};
 
 /// The four tasks (file stems).
 pub const CLFD_TASKS: [&str; 4] = ["openbox", "bottle2shelf", "platestandingtolying", "pouring"];
@@ -23,6 +23,18 @@ pub struct PoseDemonstration {
     pub positions: Vec<Vector3<f64>>,
     /// End-effector orientations.
     pub orientations: Vec<UnitQuaternion<f64>>,
+}
+
+impl PoseDemonstration {
+    /// The samples as poses (position in metres, orientation); a sample missing in either list
+    /// (mismatched lengths) is dropped from the end.
+    pub fn poses(&self) -> Vec<Isometry3<f64>> {
+        self.positions
+            .iter()
+            .zip(&self.orientations)
+            .map(|(p, q)| Isometry3::from_parts(Translation3::from(*p), *q))
+            .collect()
+    }
 }
 
 /// Loads a task's demonstrations (9 per task) and where the file came from.

@@ -96,6 +96,13 @@ fn every_clfd_task_reads_as_unit_quaternions_in_metres() {
                 .orientations
                 .iter()
                 .all(|q| (q.quaternion().norm() - 1.0).abs() < 1e-9));
+            // As poses: one per sample, the same position and rotation.
+            let poses = d.poses();
+            assert_eq!(poses.len(), 1000);
+            for ((pose, p), q) in poses.iter().zip(&d.positions).zip(&d.orientations) {
+                assert_eq!(pose.translation.vector, *p);
+                assert_eq!(pose.rotation, *q);
+            }
         }
     }
 }

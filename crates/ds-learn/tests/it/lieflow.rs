@@ -14,18 +14,7 @@ use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion, Vector3};
 fn clfd_poses(task: &str) -> Option<Vec<Vec<Isometry3<f64>>>> {
     let (demos, _) = test_data::or_skip(load_clfd(task, &test_data::source()))
         .unwrap_or_else(|e| panic!("CLFD {task}: {e}"))?;
-    Some(
-        demos
-            .iter()
-            .map(|d| {
-                d.positions
-                    .iter()
-                    .zip(&d.orientations)
-                    .map(|(p, q)| Isometry3::from_parts(Translation3::from(*p), *q))
-                    .collect()
-            })
-            .collect(),
-    )
+    Some(demos.iter().map(|d| d.poses()).collect())
 }
 
 #[derive(serde::Deserialize)]
