@@ -13,6 +13,7 @@ mod moving;
 mod neural;
 mod predicted;
 mod se3;
+mod se3_scene;
 mod settings;
 mod shared;
 mod soundness;
