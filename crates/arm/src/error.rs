@@ -90,6 +90,20 @@ pub enum Error {
         /// Upper limit, rad.
         upper: f64,
     },
+    /// [`crate::solve_pose`] did not meet its tolerances (a pose out of reach, or one a joint
+    /// limit blocks).
+    #[error(
+        "no configuration reaches the pose within {iterations} iterations: {position_error} m and \
+         {orientation_error} rad off"
+    )]
+    Unreachable {
+        /// The remaining TCP position error, m.
+        position_error: f64,
+        /// The remaining orientation error, rad.
+        orientation_error: f64,
+        /// Iterations spent.
+        iterations: usize,
+    },
 }
 
 /// Fails with [`Error::NotFinite`] unless every entry of `values` is finite.

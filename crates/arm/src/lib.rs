@@ -15,6 +15,8 @@
 //!   twist shaping"); [`JointShaper`]: the joint-space filter whose output never breaks a joint
 //!   position, velocity, acceleration or jerk limit (docs/math.md, "Arm: joint limits that hold at
 //!   every step"); [`ArmShaper`] chains the three.
+//! - [`solve_pose`]: a configuration within the limits for a TCP pose (damped least squares
+//!   projected onto the position limits; docs/math.md, "Arm: a configuration for a pose").
 //! - [`SimulatedArm`]: a deterministic plant integrating joint velocity commands through the
 //!   limits and reporting the first limit a command breaks.
 //!
@@ -40,6 +42,7 @@
 mod chain;
 mod error;
 pub mod fr3;
+mod ik;
 mod limits;
 mod pipeline;
 mod resolve;
@@ -49,6 +52,7 @@ mod twist;
 
 pub use chain::{fr3_hand_tcp, Jacobian, JointFrame, JointVector, Kinematics, SerialChain, JOINTS};
 pub use error::Error;
+pub use ik::{solve_pose, PoseSolveSettings};
 pub use limits::{DynamicLimits, JointLimits, LimitMargins};
 pub use pipeline::{ArmShaper, ArmShaperSettings, ShapedCommand};
 pub use resolve::{Resolution, ResolutionSettings, Resolver};
