@@ -115,9 +115,14 @@ pub struct Marker {
     pub size: i32,
 }
 
+/// The axis descriptions of the 2-D state-space panels.
+pub const STATE_AXES: [&str; 2] = ["x1 (m)", "x2 (m)"];
+
 /// A 2-D state-space panel: a background raster, zero contours, filled obstacles, lines, markers.
 pub struct MapPanel {
     pub title: String,
+    /// The axis descriptions, x then y ([`STATE_AXES`] for the 2-D state-space figures).
+    pub axes: [&'static str; 2],
     pub x: (f64, f64),
     pub y: (f64, f64),
     pub background: Option<Raster>,
@@ -151,6 +156,8 @@ pub enum Arrangement {
     Row,
     /// Stacked, with relative heights.
     Column(Vec<u32>),
+    /// Rows of `columns` equal panels, filled row by row.
+    Grid { columns: usize },
 }
 
 /// A figure: size in pixels, caption, panels.
@@ -321,6 +328,10 @@ fn render<DB: DrawingBackend>(
         .map_err(err)?;
     let areas: Vec<DrawingArea<DB, Shift>> = match &figure.arrangement {
         Arrangement::Row => body.split_evenly((1, figure.panels.len())),
+        Arrangement::Grid { columns } => {
+            let columns = (*columns).max(1);
+            body.split_evenly((figure.panels.len().div_ceil(columns), columns))
+        }
         Arrangement::Column(weights) => {
             let total: u32 = weights.iter().sum();
             let height = body.dim_in_pixel().1;
@@ -405,8 +416,8 @@ fn draw_map<DB: DrawingBackend>(
     chart
         .configure_mesh()
         .disable_mesh()
-        .x_desc("x1 (m)")
-        .y_desc("x2 (m)")
+        .x_desc(m.axes[0])
+        .y_desc(m.axes[1])
         .label_style(("sans-serif", 13))
         .draw()
         .map_err(err)?;
@@ -639,6 +650,7 @@ mod tests {
             size: (500, 500),
             caption: "test".into(),
             panels: vec![Panel::Map(MapPanel {
+                axes: crate::plot::STATE_AXES,
                 title: "wide".into(),
                 x: (0.0, 4.0),
                 y: (0.0, 1.0),

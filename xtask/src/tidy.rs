@@ -11,7 +11,10 @@ const ALLOWED: &[(&str, &[&str])] = &[
     ("ds-models", &[]),
     ("reach-value", &["geometry", "ds-models", "se3"]),
     ("safety-qp", &["geometry", "ds-models", "reach-value"]),
-    ("closed-loop", &["geometry", "ds-models", "safety-qp"]),
+    (
+        "closed-loop",
+        &["geometry", "ds-models", "safety-qp", "arm", "se3"],
+    ),
     ("datasets", &[]),
     ("ds-learn", &["ds-models", "se3"]),
     ("arm", &[]),
@@ -64,6 +67,8 @@ const ALLOWED: &[(&str, &[&str])] = &[
             "datasets",
             "ds-learn",
             "liveness",
+            "arm",
+            "se3",
         ],
     ),
 ];

@@ -10,7 +10,9 @@
 //! path deviation) and of the SE(3) table (intervention lead, correction-active fraction, boundary
 //! distance, RMS command jerk), plus minimum h and goal reaching. [`Comparison`] runs the nominal
 //! and the filtered system from one start and compares them; [`lyapunov_residual`] checks the
-//! certified decay of V_L along a run (Eq. eqn_stability).
+//! certified decay of V_L along a run (Eq. eqn_stability). [`simulate_arm`] runs a pose skill on
+//! the simulated arm: a filter on the SE(3) goal chart at the control rate, the `arm` crate's
+//! 1 kHz shaper and plant (docs/math.md, "SE(3) skills on the simulated arm").
 //!
 //! A run never panics, hangs or exhausts memory: settings are validated up front (typed
 //! [`Error`]s; a run takes at most [`MAX_STEPS`] steps) and traces grow as the run goes. A filter
@@ -36,10 +38,15 @@
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 
+mod arm_skill;
 mod evaluation;
 mod metrics;
 mod sim;
 
+pub use arm_skill::{
+    simulate_arm, ArmOutcome, ArmRunError, ArmRunSettings, ArmSample, ArmScene, ArmSetup, ArmTrace,
+    StaticObstacle,
+};
 pub use evaluation::{lyapunov_residual, Comparison};
 
 pub use metrics::{MetricSettings, Metrics};

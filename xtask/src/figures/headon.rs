@@ -217,6 +217,7 @@ pub fn make(ctx: &mut super::Context<'_>) -> Result<Produced> {
             size: 6,
         });
         panels.push(Panel::Map(MapPanel {
+            axes: crate::plot::STATE_AXES,
             title: format!("{}: {} reached, {} trapped", m.title, m.reached, m.trapped),
             x: (grid.x_min, grid.x_max),
             y: (grid.y_min, grid.y_max),

@@ -59,6 +59,7 @@ pub fn make(ctx: &mut super::Context<'_>) -> Result<Produced> {
         size: (720, 760),
         caption: "(a) Spiral DS, closed-form V: nominal (dashed) and filtered (solid)".into(),
         panels: vec![Panel::Map(MapPanel {
+            axes: crate::plot::STATE_AXES,
             title: "stacked CBF-on-V + CBF-on-h over V(x), {V = 0} in black".into(),
             x: (g.x_min, g.x_max),
             y: (g.y_min, g.y_max),

@@ -263,6 +263,7 @@ pub fn make(ctx: &mut super::Context<'_>) -> Result<Produced> {
         size: (660, 940),
         caption: "(b) Neural ODE on JShape, learned V: nominal (dashed), filtered (solid)".into(),
         panels: vec![Panel::Map(MapPanel {
+            axes: crate::plot::STATE_AXES,
             title: format!(
                 "learned V_theta, {{V_theta = 0}} in black (alpha_L = {} 1/s)",
                 ds.certificate().decay_rate()

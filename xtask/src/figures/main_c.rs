@@ -71,6 +71,7 @@ pub fn make(ctx: &mut super::Context<'_>) -> Result<Produced> {
         size: (660, 940),
         caption: "(c) LPV-DS learned on LASA JShape: nominal (dashed) and filtered (solid)".into(),
         panels: vec![Panel::Map(MapPanel {
+            axes: crate::plot::STATE_AXES,
             title: format!(
                 "rollout V (K = {}, alpha_L = {:.3} 1/s), {{V = 0}} in black",
                 ds.components(),

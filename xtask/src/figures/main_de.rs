@@ -270,6 +270,7 @@ pub fn make(ctx: &mut super::Context<'_>) -> Result<Produced> {
                 .into(),
         panels: vec![
             Panel::Map(MapPanel {
+                axes: crate::plot::STATE_AXES,
                 title: "(d) latent space: straight rollouts, latent disc, {V = 0}".into(),
                 x: (latent_grid.x_min, latent_grid.x_max),
                 y: (latent_grid.y_min, latent_grid.y_max),
@@ -280,6 +281,7 @@ pub fn make(ctx: &mut super::Context<'_>) -> Result<Produced> {
                 markers: latent_markers,
             }),
             Panel::Map(MapPanel {
+                axes: crate::plot::STATE_AXES,
                 title: "(e) task space: V(psi(x)), {V = 0} in black".into(),
                 x: (grid.x_min, grid.x_max),
                 y: (grid.y_min, grid.y_max),

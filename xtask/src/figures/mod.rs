@@ -5,11 +5,14 @@ mod main_a;
 pub mod main_b;
 mod main_c;
 mod main_de;
+mod reactive;
 mod scenario;
 mod settings;
+mod skills;
 mod spiral_landscape;
 mod table1;
 mod table1_search;
+mod table2;
 
 use crate::plot::{save, Figure};
 use crate::staged::StagedFiles;
@@ -156,6 +159,18 @@ pub fn all() -> Vec<Output> {
                 "main_de_latent.json",
             ],
             make: main_de::make,
+        },
+        Output {
+            id: "table2",
+            title: "Table II: reachability filter against the distance CBF on three CLFD skills, simulated FR3 (needs CLFD)",
+            files: &["table2.md", "table2.json"],
+            make: table2::make,
+        },
+        Output {
+            id: "reactive",
+            title: "Fig. reactive: a sphere moved into the TCP path of two CLFD skills, simulated FR3 (needs CLFD)",
+            files: &["reactive.png", "reactive.svg"],
+            make: reactive::make,
         },
     ]
 }

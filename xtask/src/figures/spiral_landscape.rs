@@ -78,6 +78,7 @@ pub fn write(ctx: &mut super::Context<'_>, n: usize) -> Result<Produced> {
         size: (720, 760),
         caption: "Spiral DS: reachability value V(x), {V = 0} in black".into(),
         panels: vec![Panel::Map(MapPanel {
+            axes: crate::plot::STATE_AXES,
             title: "red: V < 0 (the nominal rollout enters the obstacle)".into(),
             x: (g.x_min, g.x_max),
             y: (g.y_min, g.y_max),

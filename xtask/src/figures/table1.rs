@@ -474,6 +474,7 @@ pub fn make(ctx: &mut super::Context<'_>) -> Result<Produced> {
         caption: "Three filters on the spiral DS, nominal trajectory grazing the obstacle".into(),
         panels: vec![
             Panel::Map(MapPanel {
+                axes: crate::plot::STATE_AXES,
                 title: "over V(x) with {V = 0}; CBF-on-V coincides with the nominal".into(),
                 x: (grid.x_min, grid.x_max),
                 y: (grid.y_min, grid.y_max),

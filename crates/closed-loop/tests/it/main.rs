@@ -3,6 +3,7 @@
 //! stage) and bad input (typed errors or documented outcomes, never a panic or a hang).
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+mod arm_skill;
 mod bad_input;
 mod claims;
 mod monte_carlo;
