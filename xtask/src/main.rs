@@ -29,9 +29,11 @@ use std::time::Instant;
 const REPRODUCE_USAGE: &str =
     "  reproduce-paper [--only <id>] [--out <dir>] [--data-dir <dir>] [--retrain]
       Regenerate the paper's figures and tables (default output: docs/paper/).
-      Ids: spiral-landscape, table1, headon, main-a, main-b, main-c, main-de (main-b, main-c
-      and main-de need LASA: DSREACH_DATA_DIR, the cache, or a first-use download; without it the
-      full run skips them with a message, and --only main-b or main-c fails). main-b loads
+      Ids: spiral-landscape, table1, headon, main-a, main-b, main-c, main-de, table2, reactive
+      (main-b, main-c and main-de need LASA, table2 and reactive CLFD: DSREACH_DATA_DIR, the
+      cache, or a first-use download; without it the full run skips them with a message, and
+      --only with such an id fails). table2 and reactive run the committed LieFlow skills
+      (fixtures/models/lieflow_<skill>.json) on the simulated FR3. main-b loads
       the Neural ODE and value-network weights from fixtures/models/; --retrain trains
       them afresh (and writes them next to the figure). Each output's files are replaced
       only when it succeeds; the command fails if any requested output was not produced.";
