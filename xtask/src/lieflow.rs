@@ -85,7 +85,7 @@ pub fn train_skill(
     Ok((goal, fit, evaluation, seconds))
 }
 
-fn skill(flag: &str, text: &str) -> Result<String> {
+pub fn skill(flag: &str, text: &str) -> Result<String> {
     if CLFD_TASKS.contains(&text) {
         Ok(text.to_string())
     } else {

@@ -11,6 +11,7 @@ mod liveness;
 mod options;
 mod plot;
 mod pretty;
+mod se3_soundness;
 mod staged;
 mod thin;
 mod tidy;
@@ -47,11 +48,12 @@ const OTHER_USAGE: &str = "  tidy
 /// The usage text of every command.
 fn usage() -> String {
     format!(
-        "usage: cargo xtask <command> [options]\n\ncommands:\n{REPRODUCE_USAGE}\n{}\n{}\n{}\n{}\n{}\n{OTHER_USAGE}",
+        "usage: cargo xtask <command> [options]\n\ncommands:\n{REPRODUCE_USAGE}\n{}\n{}\n{}\n{}\n{}\n{}\n{OTHER_USAGE}",
         learn::USAGE,
         train::USAGE,
         latent::USAGE,
         lieflow::USAGE,
+        se3_soundness::USAGE,
         liveness::USAGE
     )
 }
@@ -120,6 +122,7 @@ fn run(args: &[String]) -> Result<()> {
         "compare-lasa" => latent::compare_lasa_command(rest),
         "train-lieflow" => lieflow::train_lieflow_command(rest),
         "liveness" => liveness::liveness_command(rest),
+        "se3-soundness" => se3_soundness::se3_soundness_command(rest),
         "tidy" => {
             let mut opts = Options::new(rest, OTHER_USAGE);
             if let Some(flag) = opts.flag()? {

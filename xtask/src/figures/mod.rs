@@ -8,7 +8,7 @@ mod main_de;
 mod reactive;
 mod scenario;
 mod settings;
-mod skills;
+pub mod skills;
 mod spiral_landscape;
 mod table1;
 mod table1_search;
