@@ -23,12 +23,14 @@ pub const USAGE: &str =
       Check the SE(3) certificate on the committed LieFlow skills: per skill, random chart
       states around its CLFD demonstrations (default 10000), the exact V (ClosedFormValue with
       ChartSafety, a sphere of radius r_buf on the nominal path) against an independent RK4
-      rollout over [0, T(x) + 2 s]; prints a markdown table and fails on any false-safe state.";
+      rollout over [0, max(T(x) + 2 s, 30 s)]; prints a markdown table and fails on any false-safe state.";
 
 /// RK4 step of the reference rollout, s.
 pub const REFERENCE_STEP: f64 = 0.01;
 /// The reference looks this far past the horizon, s.
 pub const REFERENCE_EXTRA: f64 = 2.0;
+/// The reference rollout lasts at least this long, s.
+pub const REFERENCE_MINIMUM: f64 = 30.0;
 /// States are drawn in the box of the demonstrations' chart states, padded by this (m, rad).
 pub const PAD: (f64, f64) = (0.05, 0.2);
 
@@ -78,6 +80,9 @@ pub fn reference_minimum(
         let p = chart.pose(x)?.translation.vector;
         Ok((p - ball.centre()).norm() - ball.radius())
     };
+    if !(duration.is_finite() && duration >= 0.0) {
+        bail!("the reference duration {duration} s is not a finite non-negative time");
+    }
     let dt = REFERENCE_STEP;
     let steps = (duration / dt).ceil() as usize;
     let mut state = *x;
@@ -156,15 +161,18 @@ pub fn check_skill(
                             SplitMix64::new(seed ^ (i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
                         let x = Vector6::from_fn(|k, _| lo[k] + (hi[k] - lo[k]) * rng.uniform());
                         let s = value.evaluate(&x)?;
-                        let reference =
-                            reference_minimum(&ds, &chart, &ball, &x, s.horizon + REFERENCE_EXTRA)?;
+                        // Past the certificate's horizon, and at least REFERENCE_MINIMUM s, so that the
+                        // reference does not lean on T(x) alone.
+                        let duration = (s.horizon + REFERENCE_EXTRA).max(REFERENCE_MINIMUM);
+                        let reference = reference_minimum(&ds, &chart, &ball, &x, duration)?;
                         counts.states += 1;
                         if s.minimiser.kind == MinimiserKind::Bound {
                             counts.bounds += 1;
                         }
                         if reference < -1e-7 {
                             counts.reference_unsafe += 1;
-                            if s.value >= 0.0 {
+                            // A V that is not negative (NaN too) is a false safe.
+                            if s.value.is_nan() || s.value >= 0.0 {
                                 counts.false_safe += 1;
                             }
                         } else if s.value < 0.0 {

@@ -101,7 +101,7 @@ pub enum Error {
         position_error: f64,
         /// The remaining orientation error, rad.
         orientation_error: f64,
-        /// Iterations spent.
+        /// Iterations spent (fewer than the limit when the damped step could not be solved).
         iterations: usize,
     },
 }

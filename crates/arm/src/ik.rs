@@ -116,6 +116,7 @@ pub fn solve_pose(
     let lambda2 = settings.damping * settings.damping;
     let mut q = *seed;
     let (mut e, mut jacobian) = pose_error(chain, &q, target)?;
+    let mut iterations = 0;
     for _ in 0..settings.max_iterations {
         let (dp, dr) = (e.fixed_rows::<3>(0).norm(), e.fixed_rows::<3>(3).norm());
         if dp <= settings.position_tolerance && dr <= settings.orientation_tolerance {
@@ -135,6 +136,7 @@ pub fn solve_pose(
             q[i] = q[i].clamp(limits.lower[i], limits.upper[i]);
         }
         (e, jacobian) = pose_error(chain, &q, target)?;
+        iterations += 1;
     }
     let (dp, dr) = (e.fixed_rows::<3>(0).norm(), e.fixed_rows::<3>(3).norm());
     if dp <= settings.position_tolerance && dr <= settings.orientation_tolerance {
@@ -143,7 +145,7 @@ pub fn solve_pose(
     Err(Error::Unreachable {
         position_error: dp,
         orientation_error: dr,
-        iterations: settings.max_iterations,
+        iterations,
     })
 }
 

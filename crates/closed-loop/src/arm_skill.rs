@@ -24,6 +24,10 @@ pub struct ArmRunSettings {
     pub goal_orientation_tolerance: f64,
     /// End the run at the first control tick within both goal tolerances.
     pub stop_at_goal: bool,
+    /// Command latency, s: a tick's twist becomes the 1 kHz path's target this long after the
+    /// state it was computed from was measured (a whole number of plant steps, at most one
+    /// control period; 0: at once). The real loop has at least the value evaluation's time.
+    pub latency: f64,
     /// The 1 kHz path's settings; `shaper.twist.period` is the plant step.
     pub shaper: ArmShaperSettings,
 }
@@ -38,6 +42,7 @@ impl Default for ArmRunSettings {
             goal_position_tolerance: 0.01,
             goal_orientation_tolerance: 0.05,
             stop_at_goal: true,
+            latency: 0.0,
             shaper: ArmShaperSettings::default(),
         }
     }
@@ -76,14 +81,21 @@ impl ArmRunSettings {
         self
     }
 
+    /// These settings with [`ArmRunSettings::latency`] set to `latency`.
+    pub fn with_latency(mut self, latency: f64) -> Self {
+        self.latency = latency;
+        self
+    }
+
     /// These settings with [`ArmRunSettings::shaper`] set to `shaper`.
     pub fn with_shaper(mut self, shaper: ArmShaperSettings) -> Self {
         self.shaper = shaper;
         self
     }
 
-    /// (plant steps of the run, plant steps per control tick), or the setting that is wrong.
-    fn steps(&self) -> Result<(usize, usize), ArmRunError> {
+    /// (plant steps of the run, plant steps per control tick, plant steps of latency), or the
+    /// setting that is wrong.
+    fn steps(&self) -> Result<(usize, usize, usize), ArmRunError> {
         let plant = self.shaper.twist.period;
         for (what, value) in [
             ("control period", self.control_period),
@@ -113,6 +125,25 @@ impl ArmRunSettings {
                 step: plant,
             }));
         }
+        if !self.latency.is_finite() {
+            return Err(ArmRunError::Setting(crate::Error::NotFinite {
+                what: "latency",
+            }));
+        }
+        if self.latency < 0.0 {
+            return Err(ArmRunError::Setting(crate::Error::Negative {
+                what: "latency",
+                value: self.latency,
+            }));
+        }
+        let delay_ratio = self.latency / plant;
+        let delay = delay_ratio.round();
+        if (delay_ratio - delay).abs() > 1e-9 * delay_ratio.max(1.0) || delay > divider {
+            return Err(ArmRunError::Setting(crate::Error::PeriodNotMultiple {
+                period: self.latency,
+                step: plant,
+            }));
+        }
         let steps = (self.duration / plant).round();
         if steps > MAX_STEPS as f64 {
             return Err(ArmRunError::Setting(crate::Error::TooManySteps {
@@ -123,7 +154,7 @@ impl ArmRunSettings {
                 limit: MAX_STEPS,
             }));
         }
-        Ok((steps as usize, divider as usize))
+        Ok((steps as usize, divider as usize, delay as usize))
     }
 }
 
@@ -158,8 +189,9 @@ pub trait ArmScene<F> {
     type Obstacle: SafetyFunction<3>;
 
     /// The obstacle at time `time` (s): the run measures h_3 of the TCP against it at every plant
-    /// step.
-    fn obstacle(&self, time: f64) -> Self::Obstacle;
+    /// step. An error ends the run ([`ArmOutcome::Failed`]): a scene that cannot say where its
+    /// obstacle is must not be read as safe.
+    fn obstacle(&self, time: f64) -> Result<Self::Obstacle, ArmRunError>;
 
     /// Called before the filter's tick at `time`: moves the obstacle inside the filter (the
     /// paper's quasi-static use). A static scene does nothing.
@@ -176,8 +208,8 @@ pub struct StaticObstacle<H>(pub H);
 impl<F, H: SafetyFunction<3> + Clone> ArmScene<F> for StaticObstacle<H> {
     type Obstacle = H;
 
-    fn obstacle(&self, _time: f64) -> H {
-        self.0.clone()
+    fn obstacle(&self, _time: f64) -> Result<H, ArmRunError> {
+        Ok(self.0.clone())
     }
 }
 
@@ -195,7 +227,7 @@ pub struct ArmSample {
     /// The nominal chart velocity f(x_hat) as a base-frame twist.
     pub nominal: BaseTwist,
     /// The filtered chart velocity f + u as a base-frame twist: the target of the 1 kHz path
-    /// until the next tick.
+    /// from [`ArmRunSettings::latency`] after this tick until the same after the next.
     pub command: BaseTwist,
     /// The filter's chart correction u.
     pub correction: Vector6<f64>,
@@ -288,8 +320,9 @@ impl ArmTrace {
     }
 }
 
-/// The arm the skill runs on: its chain, its limits (margins applied) and the start
-/// configuration (e.g. `arm::solve_pose` of the demonstration's first pose).
+/// The arm the skill runs on: its chain, the joint limits the run keeps (apply any
+/// `arm::LimitMargins` before: `JointLimits::with_margins`) and the start configuration (e.g.
+/// `arm::solve_pose` of the demonstration's first pose).
 #[derive(Clone, Debug, PartialEq)]
 pub struct ArmSetup {
     /// Kinematics of the arm and its TCP.
@@ -303,7 +336,8 @@ pub struct ArmSetup {
 /// Runs a pose skill on the simulated arm (docs/math.md, "SE(3) skills on the simulated arm"):
 /// every control period the measured TCP pose H is read on the goal chart, x_hat = Log(H_o^-1 H),
 /// `scene.update` moves the obstacle in the filter, the filter projects f(x_hat), and its command
-/// f + u becomes the base-frame twist (p_dot_ee, w) ([`GoalChart::base_twist`]), held as the
+/// f + u becomes the base-frame twist (p_dot_ee, w) ([`GoalChart::base_twist`]), after
+/// [`ArmRunSettings::latency`] held as the
 /// target of the 1 kHz [`ArmShaper`] (twist shaper, damped least-squares resolution, joint
 /// shaper) that drives the [`SimulatedArm`]. h_3 of the TCP is measured against the scene's
 /// obstacle at every plant step ([`ArmTrace::lowest_safety`]).
@@ -322,7 +356,7 @@ where
     F: SafetyFilter<6>,
     S: ArmScene<F>,
 {
-    let (steps, divider) = settings.steps()?;
+    let (steps, divider, delay) = settings.steps()?;
     let plant_step = settings.shaper.twist.period;
     let mut plant = SimulatedArm::new(&setup.limits, &setup.start, plant_step)?;
     let mut shaper = ArmShaper::new(
@@ -343,6 +377,8 @@ where
         infeasible_ticks: 0,
     };
     let mut target = arm::Twist::zero();
+    // The latest tick's twist and the plant step from which it is the target.
+    let mut pending: Option<(usize, arm::Twist)> = None;
     let mut reached = None;
     let mut last_errors = (f64::INFINITY, f64::INFINITY);
     trace.outcome = 'run: {
@@ -359,8 +395,10 @@ where
                 }
             };
             let p = pose.translation.vector;
-            let obstacle = scene.obstacle(time);
-            let h = obstacle.value(&p);
+            let h = match scene.obstacle(time) {
+                Ok(obstacle) => obstacle.value(&p),
+                Err(error) => break 'run ArmOutcome::Failed { time, error },
+            };
             if !h.is_finite() {
                 break 'run ArmOutcome::Failed {
                     time,
@@ -370,6 +408,14 @@ where
             if trace.lowest_safety.is_none_or(|(lowest, _, _)| h < lowest) {
                 trace.lowest_safety = Some((h, time, p));
             }
+            // A twist whose latency ends at this tick takes effect before the tick makes the next
+            // (latency <= one control period: at most one is pending).
+            if let Some((from, twist)) = pending {
+                if k >= from {
+                    target = twist;
+                    pending = None;
+                }
+            }
             if k % divider == 0 {
                 let sample = match tick(chart, filter, scene, &pose, q, time, h) {
                     Ok(sample) => sample,
@@ -378,10 +424,13 @@ where
                 if matches!(sample.status, FilterStatus::Infeasible { .. }) {
                     trace.infeasible_ticks += 1;
                 }
-                target = arm::Twist {
-                    linear: sample.command.linear,
-                    angular: sample.command.angular,
-                };
+                pending = Some((
+                    k + delay,
+                    arm::Twist {
+                        linear: sample.command.linear,
+                        angular: sample.command.angular,
+                    },
+                ));
                 trace.samples.push(sample);
                 last_errors = (
                     (p - goal.translation.vector).norm(),
@@ -399,6 +448,13 @@ where
             }
             if k == steps {
                 break;
+            }
+            // The latest twist, once its latency has passed (for a latency of 0, this tick's).
+            if let Some((from, twist)) = pending {
+                if k >= from {
+                    target = twist;
+                    pending = None;
+                }
             }
             let stepped = shaper
                 .step(&target, &q)

@@ -195,6 +195,10 @@ mod tests {
         let source = datasets::test_data::source();
         if datasets::test_data::required() {
             datasets::load_lasa("JShape", &source).unwrap();
+            // Table II and Fig. "reactive" are skipped without CLFD: required, they must run.
+            for task in ["bottle2shelf", "pouring", "platestandingtolying"] {
+                datasets::load_clfd(task, &source).unwrap();
+            }
         }
         crate::reproduce_into(&dir, &super::all(), None, false, false, &source).unwrap();
         for entry in std::fs::read_dir(&dir).unwrap() {

@@ -7,17 +7,15 @@
 
 use super::scenario::round9;
 use super::skills::{
-    arm_at_start, chart_ball, nominal_run, point_along, reach_filter, run, side_normal,
-    skill_or_skip, ReachFilter, Skill, BUFFERED_RADIUS, OBSTACLE_RADIUS, SAFETY_BUFFER,
+    arm_at_start, nominal_run, point_along, reach_filter, run, side_normal, skill_or_skip, Script,
+    ScriptedSphere, Skill, BUFFERED_RADIUS, OBSTACLE_RADIUS, SAFETY_BUFFER,
 };
 use super::Produced;
 use crate::plot::{circle, Arrangement, Figure, Line, MapPanel, Marker, MarkerKind, Panel};
 use anyhow::{bail, Result};
-use closed_loop::{ArmRunError, ArmScene, ArmTrace};
-use geometry::Ball;
+use closed_loop::ArmTrace;
 use nalgebra::Vector3;
 use plotters::style::RGBColor;
-use reach_value::ChartSafety;
 use serde_json::{json, Value};
 
 /// The skills of the figure, with panel titles (the paper's two).
@@ -37,53 +35,18 @@ pub const ARRIVAL_LEAD: f64 = 1.5;
 /// The sphere starts moving at 1 s at the earliest.
 pub const EARLIEST_START: f64 = 1.0;
 
-/// The scripted motion: c(t) = from + (to - from) clamp((t - t0) / (t1 - t0), 0, 1).
-#[derive(Clone, Copy, Debug)]
-pub struct Script {
-    pub from: Vector3<f64>,
-    pub to: Vector3<f64>,
-    pub t0: f64,
-    pub t1: f64,
-}
-
-impl Script {
-    pub fn centre(&self, time: f64) -> Vector3<f64> {
-        let s = ((time - self.t0) / (self.t1 - self.t0)).clamp(0.0, 1.0);
-        self.from + (self.to - self.from) * s
-    }
-}
-
-/// The scene: the true sphere (r_buf) on the script, moved into the filter before every tick.
-struct MovingSphere<'a> {
-    script: Script,
-    chart: ChartSafety<Ball<3>>,
-    _skill: &'a Skill,
-}
-
-impl<'s, 'a> ArmScene<ReachFilter<'s>> for MovingSphere<'a> {
-    type Obstacle = Ball<3>;
-
-    fn obstacle(&self, time: f64) -> Ball<3> {
-        Ball::new(self.script.centre(time), BUFFERED_RADIUS).unwrap_or_else(|_| *self.chart.shape())
-    }
-
-    fn update(&mut self, time: f64, filter: &mut ReachFilter<'s>) -> Result<(), ArmRunError> {
-        let ball = Ball::new(self.script.centre(time), BUFFERED_RADIUS)
-            .map_err(|e| ArmRunError::Scene(e.to_string()))?;
-        for value in filter.values_mut().iter_mut() {
-            value
-                .set_safety(self.chart.with_shape(ball))
-                .map_err(|e| ArmRunError::Scene(e.to_string()))?;
-        }
-        Ok(())
-    }
-}
-
 /// One skill's runs.
 struct Skillrun {
     script: Script,
+    goal: Vector3<f64>,
     nominal: ArmTrace,
     filtered: ArmTrace,
+}
+
+impl Skillrun {
+    fn centre(&self, time: f64) -> Vector3<f64> {
+        self.script.centre(time, &self.goal)
+    }
 }
 
 fn skill_run(skill: &Skill, progress: bool) -> Result<Skillrun> {
@@ -98,6 +61,7 @@ fn skill_run(skill: &Skill, progress: bool) -> Result<Skillrun> {
         .map_or(0.0, |s| s.time);
     let t1 = (passing - ARRIVAL_LEAD).max(EARLIEST_START + MOVE_DURATION);
     let script = Script {
+        appear: 0.0,
         from: to + START_OFFSET * side_normal(&tangent),
         to,
         t0: t1 - MOVE_DURATION,
@@ -110,14 +74,11 @@ fn skill_run(skill: &Skill, progress: bool) -> Result<Skillrun> {
         );
     }
     let mut filter = reach_filter(skill, script.from)?;
-    let mut scene = MovingSphere {
-        script,
-        chart: chart_ball(skill, script.from)?,
-        _skill: skill,
-    };
+    let mut scene = ScriptedSphere::new(skill, script);
     let filtered = run(skill, &mut filter, &mut scene, &setup)?;
     Ok(Skillrun {
         script,
+        goal: skill.goal.translation.vector,
         nominal,
         filtered,
     })
@@ -210,7 +171,7 @@ fn panel(title: String, axes: (usize, usize), r: &Skillrun, u_scale: f64) -> Map
         let shade = 0.25 + 0.75 * k as f64 / steps as f64;
         let mix = |a: f64, b: f64| (a + (b - a) * shade).round() as u8;
         lines.push(Line {
-            points: circle(project(&r.script.centre(t)), BUFFERED_RADIUS),
+            points: circle(project(&r.centre(t)), BUFFERED_RADIUS),
             colour: RGBColor(mix(255.0, 178.0), mix(200.0, 24.0), mix(200.0, 43.0)),
             width: 1,
             dashed: false,
@@ -254,7 +215,7 @@ fn panel(title: String, axes: (usize, usize), r: &Skillrun, u_scale: f64) -> Map
         y: (lo.1 - pad, hi.1 + pad),
         background: None,
         contour: Vec::new(),
-        obstacles: vec![circle(project(&r.script.centre(closest)), OBSTACLE_RADIUS)],
+        obstacles: vec![circle(project(&r.centre(closest)), OBSTACLE_RADIUS)],
         lines,
         markers: vec![
             Marker {
@@ -279,7 +240,7 @@ fn nominal_clearance(r: &Skillrun) -> f64 {
     r.nominal
         .samples
         .iter()
-        .map(|s| (s.position - r.script.centre(s.time)).norm() - BUFFERED_RADIUS)
+        .map(|s| (s.position - r.centre(s.time)).norm() - BUFFERED_RADIUS)
         .fold(f64::INFINITY, f64::min)
 }
 

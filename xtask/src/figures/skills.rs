@@ -5,7 +5,9 @@
 use super::Produced;
 use anyhow::{anyhow, bail, Context as _, Result};
 use arm::{fr3, solve_pose, JointLimits, JointVector, PoseSolveSettings, SerialChain};
-use closed_loop::{simulate_arm, ArmRunSettings, ArmScene, ArmSetup, ArmTrace, StaticObstacle};
+use closed_loop::{
+    simulate_arm, ArmRunError, ArmRunSettings, ArmScene, ArmSetup, ArmTrace, StaticObstacle,
+};
 use ds_models::lieflow::LieFlowParameters;
 use ds_models::LieFlowDs;
 use geometry::Ball;
@@ -191,10 +193,7 @@ pub const DISTANCE_GAIN: f64 = 10.0;
 /// The distance CBF baseline h = ||p_ee - c|| - r_buf on the same policy (alpha_h =
 /// [`DISTANCE_GAIN`]), on the chart: grad h . (f + u) + alpha_h h >= 0 with h read through
 /// `ChartSafety`.
-pub fn distance_filter(
-    skill: &Skill,
-    centre: Vector3<f64>,
-) -> Result<CbfOnH<&LieFlowDs, ChartSafety<Ball<3>>>> {
+pub fn distance_filter(skill: &Skill, centre: Vector3<f64>) -> Result<DistanceFilter<'_>> {
     Ok(CbfOnH::new(
         &skill.ds,
         chart_ball(skill, centre)?,
@@ -243,4 +242,113 @@ pub fn side_normal(tangent: &Vector3<f64>) -> Vector3<f64> {
         .cross(&Vector3::z())
         .try_normalize(1e-6)
         .unwrap_or_else(|| tangent.cross(&Vector3::x()).normalize())
+}
+
+/// [`distance_filter`]'s type.
+pub type DistanceFilter<'a> = CbfOnH<&'a LieFlowDs, ChartSafety<Ball<3>>>;
+
+/// A filter on `skill` whose sphere can be moved between ticks.
+pub trait MovableSphere<'a> {
+    /// Moves the sphere (radius r_buf) to `centre`.
+    fn move_sphere(&mut self, skill: &'a Skill, centre: Vector3<f64>) -> Result<()>;
+}
+
+impl<'a> MovableSphere<'a> for ReachFilter<'a> {
+    /// `ClosedFormValue::set_safety` (Assumption 3 re-checked, nothing rebuilt).
+    fn move_sphere(&mut self, skill: &'a Skill, centre: Vector3<f64>) -> Result<()> {
+        for value in self.values_mut().iter_mut() {
+            value.set_safety(chart_ball(skill, centre)?)?;
+        }
+        Ok(())
+    }
+}
+
+impl<'a> MovableSphere<'a> for DistanceFilter<'a> {
+    /// The CBF on the moved sphere (it holds only the DS reference and the sphere).
+    fn move_sphere(&mut self, skill: &'a Skill, centre: Vector3<f64>) -> Result<()> {
+        *self = distance_filter(skill, centre)?;
+        Ok(())
+    }
+}
+
+/// The unfiltered skill, as a filter.
+pub type NominalFilter<'a> = Nominal<&'a LieFlowDs, ChartSafety<Ball<3>>>;
+
+impl<'a> MovableSphere<'a> for NominalFilter<'a> {
+    /// Nothing to filter: only the reported h changes.
+    fn move_sphere(&mut self, skill: &'a Skill, centre: Vector3<f64>) -> Result<()> {
+        *self = Nominal::new(&skill.ds, chart_ball(skill, centre)?);
+        Ok(())
+    }
+}
+
+/// Where a sphere is at time t: far out of the scene ([`HIDDEN_HEIGHT`] above the goal) before
+/// `appear`, then on the straight line from `from` to `to` at constant speed over [t0, t1]
+/// (t1 <= t0: a jump at t0), at `to` afterwards.
+#[derive(Clone, Copy, Debug)]
+pub struct Script {
+    pub appear: f64,
+    pub from: Vector3<f64>,
+    pub to: Vector3<f64>,
+    pub t0: f64,
+    pub t1: f64,
+}
+
+/// Before it appears, a scripted sphere sits this far above the goal, m (out of every path).
+pub const HIDDEN_HEIGHT: f64 = 10.0;
+
+impl Script {
+    /// The centre at `time` (s), given the goal position.
+    pub fn centre(&self, time: f64, goal: &Vector3<f64>) -> Vector3<f64> {
+        if time < self.appear {
+            return goal + Vector3::new(0.0, 0.0, HIDDEN_HEIGHT);
+        }
+        if self.t1 <= self.t0 {
+            return if time < self.t0 { self.from } else { self.to };
+        }
+        let s = ((time - self.t0) / (self.t1 - self.t0)).clamp(0.0, 1.0);
+        self.from + (self.to - self.from) * s
+    }
+}
+
+/// The scene of a scripted sphere (radius r_buf): its truth at every plant step, and the filter
+/// told of it before every tick at which it has moved.
+pub struct ScriptedSphere<'a> {
+    pub skill: &'a Skill,
+    pub script: Script,
+    told: Option<Vector3<f64>>,
+}
+
+impl<'a> ScriptedSphere<'a> {
+    pub fn new(skill: &'a Skill, script: Script) -> Self {
+        Self {
+            skill,
+            script,
+            told: None,
+        }
+    }
+
+    pub fn centre(&self, time: f64) -> Vector3<f64> {
+        self.script
+            .centre(time, &self.skill.goal.translation.vector)
+    }
+}
+
+impl<'a, F: MovableSphere<'a>> ArmScene<F> for ScriptedSphere<'a> {
+    type Obstacle = Ball<3>;
+
+    fn obstacle(&self, time: f64) -> Result<Ball<3>, ArmRunError> {
+        Ball::new(self.centre(time), BUFFERED_RADIUS).map_err(|e| ArmRunError::Scene(e.to_string()))
+    }
+
+    fn update(&mut self, time: f64, filter: &mut F) -> Result<(), ArmRunError> {
+        let centre = self.centre(time);
+        if self.told != Some(centre) {
+            filter
+                .move_sphere(self.skill, centre)
+                .map_err(|e| ArmRunError::Scene(format!("{e:#}")))?;
+            self.told = Some(centre);
+        }
+        Ok(())
+    }
 }

@@ -6,15 +6,16 @@
 
 use super::scenario::round9;
 use super::skills::{
-    arm_at_start, distance_filter, nominal_run, point_along, reach_filter, run, side_normal,
-    skill_or_skip, Skill, BUFFERED_RADIUS, DISTANCE_GAIN, OBSTACLE_RADIUS, SAFETY_BUFFER,
+    arm_at_start, chart_ball, distance_filter, nominal_run, point_along, reach_filter, run,
+    side_normal, skill_or_skip, Script, ScriptedSphere, Skill, BUFFERED_RADIUS, DISTANCE_GAIN,
+    HIDDEN_HEIGHT, OBSTACLE_RADIUS, SAFETY_BUFFER,
 };
 use super::Produced;
 use anyhow::{bail, Result};
-use closed_loop::{ArmOutcome, ArmTrace, MetricSettings, Metrics, StaticObstacle};
-use geometry::Ball;
+use closed_loop::{ArmOutcome, ArmTrace, MetricSettings, Metrics};
 use nalgebra::Vector3;
 use reach_value::{MinimiserKind, ValueFunction};
+use safety_qp::Nominal;
 use serde_json::{json, Value};
 use std::fmt::Write as _;
 
@@ -32,6 +33,12 @@ const PAPER: [[(f64, f64); 4]; 3] = [
     [(1.11, 0.12), (0.239, 0.322), (34.4, 42.4), (281.0, 1104.0)],
     [(0.86, 0.12), (0.205, 0.139), (20.9, 33.3), (85.0, 92.0)],
 ];
+
+/// The sphere appears at this time, s (before, it is out of the scene): every filter learns of
+/// it at the same tick, so the intervention lead compares how early each reacts to it (a sphere
+/// present from t = 0 on the nominal path would make V(x0) < 0, and the lead only the time of
+/// closest approach).
+pub const APPEAR: f64 = 1.0;
 
 /// Where the sphere sits: at this fraction of the nominal TCP path's arc length ...
 pub const PATH_FRACTION: f64 = 0.4;
@@ -64,6 +71,10 @@ impl Row {
             "min_clearance_buffer_cm": lowest.map(|(h, _)| round9(100.0 * h)),
             "min_clearance_obstacle_cm": lowest.map(|(h, _)| round9(100.0 * (h + SAFETY_BUFFER))),
             "closest_approach_time_s": lowest.map(|(_, t)| round9(t)),
+            "first_correction_s": first_correction(&self.trace).map(round9),
+            "path_deviation_m_s": round9(m.path_deviation),
+            "corrected_ticks": self.trace.samples.iter()
+                .filter(|s| s.status != safety_qp::FilterStatus::Passthrough).count(),
             "collided": collided(&self.trace),
             "goal_time_s": match self.trace.outcome {
                 ArmOutcome::Reached { time } => Some(round9(time)),
@@ -72,11 +83,27 @@ impl Row {
             "outcome": outcome(&self.trace),
             "limit_violations": self.trace.limit_violations,
             "infeasible_ticks": self.trace.infeasible_ticks,
-            "value_at_start": self.trace.samples.first().and_then(|s| s.value).map(round9),
+            "value_when_the_sphere_appears": self
+                .trace
+                .samples
+                .iter()
+                .find(|s| s.time >= APPEAR)
+                .and_then(|s| s.value)
+                .map(round9),
             "ticks": self.trace.samples.len(),
             "bound_ticks": self.bound_ticks,
         })
     }
+}
+
+/// The first tick whose TCP velocity correction exceeds the metrics' threshold, s.
+fn first_correction(trace: &ArmTrace) -> Option<f64> {
+    let eps = MetricSettings::default().intervention_threshold;
+    trace
+        .samples
+        .iter()
+        .find(|s| (s.command.linear - s.nominal.linear).norm() > eps)
+        .map(|s| s.time)
 }
 
 /// A collision: the TCP inside the physical sphere at some plant step.
@@ -117,14 +144,41 @@ pub fn sphere_centre(nominal: &ArmTrace) -> Result<Vector3<f64>> {
 fn column(skill: &Skill, progress: bool) -> Result<Column> {
     let setup = arm_at_start(skill)?;
     // The nominal path first (h against a ball far away), then the sphere on it.
-    let far = skill.goal.translation.vector + Vector3::new(0.0, 0.0, 10.0);
+    let goal = skill.goal.translation.vector;
+    let far = goal + Vector3::new(0.0, 0.0, HIDDEN_HEIGHT);
     let free = nominal_run(skill, &setup, far)?;
     let centre = sphere_centre(&free)?;
-    let nominal = nominal_run(skill, &setup, centre)?;
-    let goal = skill.goal.translation.vector;
+    let passing = free
+        .samples
+        .iter()
+        .min_by(|a, b| {
+            (a.position - centre)
+                .norm()
+                .total_cmp(&(b.position - centre).norm())
+        })
+        .map_or(0.0, |s| s.time);
+    if passing < APPEAR + 1.0 {
+        bail!(
+            "{}: the nominal TCP passes the sphere at {passing:.2} s, less than 1 s after it \
+             appears ({APPEAR} s)",
+            skill.id
+        );
+    }
+    let script = Script {
+        appear: APPEAR,
+        from: centre,
+        to: centre,
+        t0: APPEAR,
+        t1: APPEAR,
+    };
+    let nominal = run(
+        skill,
+        &mut Nominal::new(&skill.ds, chart_ball(skill, far)?),
+        &mut ScriptedSphere::new(skill, script),
+        &setup,
+    )?;
     let metric_settings = MetricSettings::default().with_boundary_band(BOUNDARY_BAND);
     let nominal_trace = nominal.position_trace(&goal);
-    let mut scene = StaticObstacle(Ball::new(centre, BUFFERED_RADIUS)?);
     let row = |trace: ArmTrace| Row {
         metrics: Metrics::of(
             &trace.position_trace(&goal),
@@ -137,11 +191,17 @@ fn column(skill: &Skill, progress: bool) -> Result<Column> {
     if progress {
         eprintln!("      {}: reachability filter", skill.id);
     }
-    let mut filter = reach_filter(skill, centre)?;
-    let mut ours = row(run(skill, &mut filter, &mut scene, &setup)?);
+    let mut filter = reach_filter(skill, far)?;
+    let mut ours = row(run(
+        skill,
+        &mut filter,
+        &mut ScriptedSphere::new(skill, script),
+        &setup,
+    )?);
+    // The value function now holds the sphere where it appeared: re-evaluate the ticks since.
     let value = &filter.values()[0];
     let mut bounds = 0;
-    for s in &ours.trace.samples {
+    for s in ours.trace.samples.iter().filter(|s| s.time >= APPEAR) {
         if value.evaluate(&s.chart)?.minimiser.kind == MinimiserKind::Bound {
             bounds += 1;
         }
@@ -152,8 +212,8 @@ fn column(skill: &Skill, progress: bool) -> Result<Column> {
     }
     let cbf = row(run(
         skill,
-        &mut distance_filter(skill, centre)?,
-        &mut scene,
+        &mut distance_filter(skill, far)?,
+        &mut ScriptedSphere::new(skill, script),
         &setup,
     )?);
     Ok(Column {
@@ -166,6 +226,10 @@ fn column(skill: &Skill, progress: bool) -> Result<Column> {
 
 /// Reads one metric of a row.
 type MetricOf = fn(&Metrics) -> Option<f64>;
+
+/// A row of the table: name, digits, the metric, whether higher is better, the paper's (ours,
+/// CBF-h) per skill.
+type MetricRow = (&'static str, usize, MetricOf, bool, [Option<(f64, f64)>; 3]);
 
 fn cell(v: Option<f64>, digits: usize) -> String {
     v.map_or("never".into(), |v| format!("{v:.digits$}"))
@@ -185,6 +249,9 @@ pub fn make(ctx: &mut super::Context<'_>) -> Result<Produced> {
         columns.push(column(skill, ctx.progress)?);
     }
     for (c, (id, _)) in columns.iter().zip(SKILLS) {
+        if c.nominal.lowest_safety.is_none_or(|l| l.0 >= 0.0) {
+            bail!("{id}: the nominal run does not enter the buffered sphere");
+        }
         for (name, row) in [("reachability filter", &c.ours), ("distance CBF", &c.cbf)] {
             if collided(&row.trace) {
                 bail!("{id}: the {name} let the TCP into the sphere");
@@ -202,18 +269,24 @@ pub fn make(ctx: &mut super::Context<'_>) -> Result<Produced> {
          the committed LieFlow DS (`fixtures/models/lieflow_<skill>.json`) run from its first \
          demonstration's start on the simulated FR3: filter at 100 Hz on the goal chart, the \
          chart velocity turned into the TCP twist, the `arm` crate's 1 kHz twist shaper, \
-         damped least-squares resolution, joint shaper and plant. A sphere of radius {:.0} cm \
-         plus a {:.0} cm buffer (r_buf = {:.0} cm) sits {:.0} cm to the side of the nominal TCP \
-         path at {:.0}% of its length, so the nominal run enters it. *ours*: the default \
-         `BarrierFilter` on the exact V (`ClosedFormValue` of the LieFlow DS with `ChartSafety`); \
-         *CBF-h*: the distance CBF h = ||p_ee - c|| - r_buf (alpha_h = {:.0} 1/s, the baseline \
-         the paper describes: it engages about 1 / alpha_h s before the buffer) on the same \
-         policy. Metrics from `closed_loop::Metrics` on the TCP position at the filter's ticks: \
-         intervention lead (time of closest approach minus the first correcting tick), \
-         correction-active fraction (of the run's time), boundary distance (arc length within \
-         {:.0} cm of the buffered surface), RMS jerk of the commanded TCP velocity (second \
-         difference over 10 ms). The paper's numbers are from the real arm with a mocap-tracked \
-         sphere; ours from the simulation, so only the orderings compare.\n",
+         damped least-squares resolution, joint shaper and plant (no command latency). A sphere \
+         of radius {:.0} cm plus a {:.0} cm buffer (r_buf = {:.0} cm) appears at t = {APPEAR} s \
+         {:.0} cm to the side of the nominal TCP path at {:.0}% of its length, so the nominal \
+         run enters it; both filters learn of it at the same tick. *ours*: the default \
+         `BarrierFilter` on the certified V (`ClosedFormValue` of the LieFlow DS with \
+         `ChartSafety`: the located minimum, or a certified lower bound where the search does \
+         not resolve it, counted below); *CBF-h*: the distance CBF h = ||p_ee - c|| - r_buf \
+         (alpha_h = {:.0} 1/s, the baseline the paper describes: it engages about 1 / alpha_h s \
+         before the buffer) on the same policy. Metrics from `closed_loop::Metrics` on the TCP \
+         position at the filter's ticks, with the correction the commanded minus the nominal \
+         TCP velocity: intervention lead (time of closest approach minus the first tick whose \
+         correction exceeds 1e-6 m/s), correction-active fraction (of the run's time), boundary \
+         distance (arc length within {:.0} cm of the buffered surface), RMS jerk of the \
+         commanded TCP velocity (second difference of the 100 Hz filter output over 10 ms; the \
+         robot's motion, shaped at 1 kHz, is smoother), path deviation from the nominal run \
+         (integral of the distance, m s) and the time to the goal. The paper's numbers are from \
+         the real arm with a mocap-tracked sphere, ours from the simulation: the last column \
+         says, per metric, whether the paper's ordering (ours better than CBF-h) holds here.\n",
         OBSTACLE_RADIUS * 100.0,
         SAFETY_BUFFER * 100.0,
         BUFFERED_RADIUS * 100.0,
@@ -225,64 +298,131 @@ pub fn make(ctx: &mut super::Context<'_>) -> Result<Produced> {
     let titles: Vec<&str> = SKILLS.iter().map(|(_, t)| *t).collect();
     writeln!(
         md,
-        "| Metric | {} |\n|---|---|---|---|---|---|---|",
+        "| Metric | {} | ours better on |\n|---|---|---|---|---|---|---|---|",
         titles
             .iter()
             .map(|t| format!("{t}: ours (paper) | {t}: CBF-h (paper)"))
             .collect::<Vec<_>>()
             .join(" | ")
     )?;
-    let metric_rows: [(&str, usize, MetricOf); 4] = [
-        ("Intervention lead (s) ↑", 2, |m| m.intervention_lead),
-        ("Correction-active fraction ↓", 3, |m| {
-            Some(m.active_fraction)
-        }),
-        ("Boundary distance (cm) ↓", 1, |m| {
-            Some(100.0 * m.boundary_distance)
-        }),
-        ("Command jerk RMS (m/s^3) ↓", 0, |m| Some(m.jerk_rms)),
+    // (name, digits, the metric, higher is better, the paper's numbers per skill)
+    let paper = |r: usize| PAPER.map(|p| Some(p[r]));
+    let metric_rows: [MetricRow; 6] = [
+        (
+            "Intervention lead (s) ↑",
+            2,
+            |m| m.intervention_lead,
+            true,
+            paper(0),
+        ),
+        (
+            "Correction-active fraction ↓",
+            3,
+            |m| Some(m.active_fraction),
+            false,
+            paper(1),
+        ),
+        (
+            "Boundary distance (cm) ↓",
+            1,
+            |m| Some(100.0 * m.boundary_distance),
+            false,
+            paper(2),
+        ),
+        (
+            "Command jerk RMS (m/s^3) ↓",
+            0,
+            |m| Some(m.jerk_rms),
+            false,
+            paper(3),
+        ),
+        (
+            "Path deviation (m s) ↓",
+            3,
+            |m| Some(m.path_deviation),
+            false,
+            [None; 3],
+        ),
+        ("Time to goal (s) ↓", 2, |m| m.goal_time, false, [None; 3]),
     ];
-    for (r, (name, digits, get)) in metric_rows.iter().enumerate() {
+    for (name, digits, get, higher, paper) in &metric_rows {
+        let mut better = 0;
         let cells: Vec<String> = columns
             .iter()
-            .zip(PAPER)
+            .zip(paper)
             .flat_map(|(c, paper)| {
-                let (po, pc) = paper[r];
+                let (ours, cbf) = (get(&c.ours.metrics), get(&c.cbf.metrics));
+                if let (Some(o), Some(b)) = (ours, cbf) {
+                    if (*higher && o > b) || (!*higher && o < b) {
+                        better += 1;
+                    }
+                }
+                let note = |p: Option<f64>| p.map_or(String::new(), |p| format!(" ({p})"));
                 [
-                    format!("{} ({po})", cell(get(&c.ours.metrics), *digits)),
-                    format!("{} ({pc})", cell(get(&c.cbf.metrics), *digits)),
+                    format!("{}{}", cell(ours, *digits), note(paper.map(|p| p.0))),
+                    format!("{}{}", cell(cbf, *digits), note(paper.map(|p| p.1))),
                 ]
             })
             .collect();
-        writeln!(md, "| {name} | {} |", cells.join(" | "))?;
-    }
-    writeln!(
-        md,
-        "\n| Skill | nominal: min clearance to r_buf (cm) | ours: min clearance (cm), outcome | \
-         CBF-h: min clearance (cm), outcome | V(x0) | ours: ticks with V a bound |\n|---|---|---|---|---|---|"
-    )?;
-    for (c, (_, title)) in columns.iter().zip(SKILLS) {
-        let clearance = |t: &ArmTrace| t.lowest_safety.map_or(f64::NAN, |l| 100.0 * l.0);
         writeln!(
             md,
-            "| {title} | {:.1} | {:.1}, {} | {:.1}, {} | {} | {} of {} |",
-            clearance(&c.nominal),
-            clearance(&c.ours.trace),
-            outcome(&c.ours.trace),
-            clearance(&c.cbf.trace),
-            outcome(&c.cbf.trace),
-            cell(c.ours.trace.samples.first().and_then(|s| s.value), 3),
-            c.ours.bound_ticks.unwrap_or(0),
-            c.ours.trace.samples.len(),
+            "| {name} | {} | {better} of {} skills |",
+            cells.join(" | "),
+            columns.len()
         )?;
     }
     writeln!(
         md,
-        "\nNo run lets the TCP into the sphere (checked at every 1 kHz plant step). The \
-         reachability filter's V is negative at every start (the nominal path enters the \
-         buffered sphere), so it corrects from the first tick (the default recovery from V < 0, \
-         docs/math.md \"Escape from V < 0\") and its lead is the time of closest approach; the \
-         distance CBF waits until the buffer is near."
+        "\n| Skill | nominal: min clearance to r_buf (cm) | ours: first correction (s), min clearance \
+         (cm), outcome | CBF-h: first correction (s), min clearance (cm), outcome | ours: ticks \
+         since the sphere appeared with V a bound |\n|---|---|---|---|---|"
+    )?;
+    for (c, (_, title)) in columns.iter().zip(SKILLS) {
+        let clearance = |t: &ArmTrace| t.lowest_safety.map_or(f64::NAN, |l| 100.0 * l.0);
+        let first = |r: &Row| cell(first_correction(&r.trace), 2);
+        writeln!(
+            md,
+            "| {title} | {:.1} | {}, {:.1}, {} | {}, {:.1}, {} | {} of {} |",
+            clearance(&c.nominal),
+            first(&c.ours),
+            clearance(&c.ours.trace),
+            outcome(&c.ours.trace),
+            first(&c.cbf),
+            clearance(&c.cbf.trace),
+            outcome(&c.cbf.trace),
+            c.ours.bound_ticks.unwrap_or(0),
+            c.ours
+                .trace
+                .samples
+                .iter()
+                .filter(|s| s.time >= APPEAR)
+                .count(),
+        )?;
+    }
+    let early: Vec<&str> = columns
+        .iter()
+        .zip(SKILLS)
+        .filter(|(c, _)| first_correction(&c.ours.trace).is_some_and(|t| t < APPEAR))
+        .map(|(_, (_, title))| title)
+        .collect();
+    if !early.is_empty() {
+        writeln!(
+            md,
+            "\nOn {} the reachability filter corrects before the sphere appears: with the \
+             sphere out of the scene its V at the start is a certified lower bound below 0, not \
+             a located minimum (on the trained weights the search's window bounds are loose, \
+             docs/math.md \"LieFlow flow and window bounds\"), so its lead there counts from \
+             t = 0 and overstates the anticipation; the bound is on the unsafe side, never \
+             false safe.",
+            early.join(", ")
+        )?;
+    }
+    writeln!(
+        md,
+        "\nNo run lets the TCP into the physical sphere (checked at every 1 kHz plant step; a \
+         negative clearance to r_buf is a run inside the buffer). Held at 100 Hz behind the \
+         shapers' lag, a hard-binding barrier can cross its surface by millimetres \
+         (docs/math.md, \"SE(3) skills on the simulated arm\")."
     )?;
     ctx.write("table2.md", md)?;
     let entries: Vec<Value> = columns
@@ -302,6 +442,7 @@ pub fn make(ctx: &mut super::Context<'_>) -> Result<Produced> {
     let results = json!({
         "obstacle_radius_m": OBSTACLE_RADIUS,
         "safety_buffer_m": SAFETY_BUFFER,
+        "appear_s": APPEAR,
         "path_fraction": PATH_FRACTION,
         "side_offset_m": SIDE_OFFSET,
         "boundary_band_m": BOUNDARY_BAND,

@@ -10,8 +10,8 @@ use closed_loop::{
 use ds_models::LinearDs;
 use geometry::Ball;
 use nalgebra::{Isometry3, Matrix6, Translation3, UnitQuaternion, Vector3, Vector6};
-use reach_value::ChartSafety;
-use safety_qp::{CbfOnH, CbfOnHSettings, Nominal};
+use reach_value::{ChartSafety, ClosedFormSettings, ClosedFormValue};
+use safety_qp::{BarrierFilter, BarrierSettings, CbfOnH, CbfOnHSettings, FilterStatus, Nominal};
 use se3::GoalChart;
 
 /// The goal: 0.45 m in front of the base, 0.35 m up, the gripper pointing down.
@@ -94,6 +94,16 @@ fn the_arm_tracks_the_chart_flow_and_reaches_the_goal() {
     }
     assert!(worst_time_aligned < 0.025, "{worst_time_aligned}");
     assert!(worst_off_path < 0.003, "{worst_off_path}");
+    // The whole pose follows the flow: the chart path e^{-t} x_hat_0 is the ray toward 0, and
+    // the measured chart states (orientation included) stay on it; an angular twist in the wrong
+    // frame would turn them off it even where the loop still converges.
+    let direction = x0.normalize();
+    let off_ray = trace
+        .samples
+        .iter()
+        .map(|s| (s.chart - direction * s.chart.dot(&direction)).norm())
+        .fold(0.0f64, f64::max);
+    assert!(off_ray < 0.005, "{off_ray}");
     // The commanded twist is the chart velocity's: the nominal run has no correction.
     assert!(trace
         .samples
@@ -170,8 +180,8 @@ struct Failing(Ball<3>);
 
 impl<F> ArmScene<F> for Failing {
     type Obstacle = Ball<3>;
-    fn obstacle(&self, _time: f64) -> Ball<3> {
-        self.0
+    fn obstacle(&self, _time: f64) -> Result<Ball<3>, ArmRunError> {
+        Ok(self.0)
     }
     fn update(&mut self, time: f64, _filter: &mut F) -> Result<(), ArmRunError> {
         if time > 0.005 {
@@ -233,4 +243,131 @@ fn a_failure_keeps_the_trace_and_bad_settings_are_refused() {
         matches!(err, ArmRunError::Arm(arm::Error::OutsideLimits { .. })),
         "{err:?}"
     );
+}
+
+type Barrier<'a> = BarrierFilter<Vec<ClosedFormValue<&'a LinearDs<6>, ChartSafety<Ball<3>>>>, 6>;
+
+/// A ball that jumps onto the path at `jump` s; records when it was asked to update the filter.
+struct Jumping {
+    far: Ball<3>,
+    near: Ball<3>,
+    jump: f64,
+    updates: Vec<f64>,
+}
+
+impl Jumping {
+    fn at(&self, time: f64) -> Ball<3> {
+        if time < self.jump {
+            self.far
+        } else {
+            self.near
+        }
+    }
+}
+
+impl<'a> ArmScene<Barrier<'a>> for Jumping {
+    type Obstacle = Ball<3>;
+    fn obstacle(&self, time: f64) -> Result<Ball<3>, ArmRunError> {
+        Ok(self.at(time))
+    }
+    fn update(&mut self, time: f64, filter: &mut Barrier<'a>) -> Result<(), ArmRunError> {
+        self.updates.push(time);
+        let ball = self.at(time);
+        filter.values_mut()[0]
+            .set_safety(ChartSafety::new(goal(), ball).unwrap())
+            .map_err(|e| ArmRunError::Scene(e.to_string()))
+    }
+}
+
+#[test]
+fn a_moved_obstacle_reaches_the_filter_before_its_tick() {
+    let chart = GoalChart::new(goal()).unwrap();
+    let ds = ds();
+    let setup = setup(&chart);
+    let x0 = Vector6::from_column_slice(&START);
+    let near = Ball::new(se3::chart_position(&goal(), &(x0 * (-0.8f64).exp())), 0.04).unwrap();
+    let value = ClosedFormValue::new(
+        &ds,
+        ChartSafety::new(goal(), far_ball()).unwrap(),
+        ClosedFormSettings::default(),
+    )
+    .unwrap();
+    let mut filter: Barrier<'_> =
+        BarrierFilter::new(vec![value], BarrierSettings::default()).unwrap();
+    let mut scene = Jumping {
+        far: far_ball(),
+        near,
+        jump: 0.25,
+        updates: Vec::new(),
+    };
+    let trace = simulate_arm(
+        &chart,
+        &mut filter,
+        &mut scene,
+        &setup,
+        &ArmRunSettings::default().with_duration(30.0),
+    )
+    .unwrap();
+    // One update per tick, at the tick's time, before its filter call.
+    assert_eq!(scene.updates.len(), trace.samples.len());
+    for (u, s) in scene.updates.iter().zip(&trace.samples) {
+        assert_eq!(*u, s.time);
+    }
+    // Before the jump the future is safe and the filter passes f through; at the first tick after
+    // it the filter already acts on the moved ball (V < 0 there: the path runs through it).
+    for s in &trace.samples {
+        if s.time < 0.25 {
+            assert_eq!(s.status, FilterStatus::Passthrough, "{}", s.time);
+        }
+    }
+    let first = trace.samples.iter().find(|s| s.time >= 0.25).unwrap();
+    assert!(first.value.unwrap() < 0.0, "{:?}", first.value);
+    assert_ne!(first.status, FilterStatus::Passthrough);
+    let (lowest, _, _) = trace.lowest_safety.unwrap();
+    assert!(lowest > -0.005, "{lowest}");
+    assert!(
+        matches!(trace.outcome, ArmOutcome::Reached { .. }),
+        "{:?}",
+        trace.outcome
+    );
+}
+
+#[test]
+fn latency_is_checked_and_delays_the_command() {
+    let chart = GoalChart::new(goal()).unwrap();
+    let ds = ds();
+    let setup = setup(&chart);
+    let mut filter = Nominal::new(&ds, ChartSafety::new(goal(), far_ball()).unwrap());
+    let run = |latency: f64, filter: &mut Nominal<&LinearDs<6>, ChartSafety<Ball<3>>>| {
+        simulate_arm(
+            &chart,
+            filter,
+            &mut StaticObstacle(far_ball()),
+            &setup,
+            &ArmRunSettings::default()
+                .with_duration(0.5)
+                .with_stop_at_goal(false)
+                .with_latency(latency),
+        )
+    };
+    for bad in [-0.001, 0.0105, 0.02, f64::NAN] {
+        assert!(
+            matches!(run(bad, &mut filter), Err(ArmRunError::Setting(_))),
+            "{bad}"
+        );
+    }
+    let now = run(0.0, &mut filter).unwrap();
+    let late = run(0.01, &mut filter).unwrap();
+    // At the first ticks the arm has barely moved; with a 10 ms latency it starts 10 ms later,
+    // so its TCP lags the immediate run's.
+    let moved = |t: &closed_loop::ArmTrace, k: usize| {
+        (t.samples[k].position - t.samples[0].position).norm()
+    };
+    assert!(
+        moved(&late, 5) < moved(&now, 5),
+        "{} {}",
+        moved(&late, 5),
+        moved(&now, 5)
+    );
+    assert!(moved(&late, 5) > 0.0);
 }
