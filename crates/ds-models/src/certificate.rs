@@ -10,6 +10,12 @@ use std::sync::Arc;
 pub trait LyapunovFunction<const N: usize>: Send + Sync + std::fmt::Debug {
     /// V_L(x) and grad V_L(x).
     fn value_and_gradient(&self, x: &SVector<f64, N>) -> (f64, SVector<f64, N>);
+    /// V_L(x) alone; the default takes it from [`LyapunovFunction::value_and_gradient`].
+    /// Override where the value is cheaper than the gradient (the minimum search's early stop
+    /// reads V_L at every few grid points).
+    fn value(&self, x: &SVector<f64, N>) -> f64 {
+        self.value_and_gradient(x).0
+    }
     /// A lower bound (as tight as the implementor can make it) of min V_L on the sphere
     /// ||x - x*|| = radius. Called once per value-function construction, so it may be slow.
     fn sphere_minimum(&self, radius: f64) -> f64;
@@ -347,7 +353,7 @@ impl<const N: usize> StabilityCertificate<N> {
                 let e = x - self.attractor;
                 e.dot(&(lyapunov_matrix * e))
             }
-            Form::Learned(function) => function.value_and_gradient(x).0,
+            Form::Learned(function) => function.value(x),
         }
     }
 

@@ -98,6 +98,51 @@ pub struct FlowWindow {
     pub acceleration: f64,
 }
 
+/// The most entries of a flow's own data at a rollout point ([`RolloutPoint::data`]): one per
+/// LieFlow coupling layer ([`lieflow::MAX_LIE_LAYERS`]).
+pub const ROLLOUT_DATA: usize = lieflow::MAX_LIE_LAYERS;
+
+/// What a flow computes once per rollout from its initial state x ([`Flow::rollout_origin`]),
+/// so that every later point costs less: x itself by default; for the LieFlow DS the latent
+/// point psi(x), whose flow is e^{-alpha tau} psi(x) (docs/math.md, "SE(3) LieFlow: flow,
+/// sensitivity and window bounds").
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RolloutOrigin<const N: usize> {
+    /// x, the initial state.
+    pub state: SVector<f64, N>,
+    /// The flow's own coordinates of x (psi(x) for the LieFlow DS; x by default).
+    pub coordinates: SVector<f64, N>,
+    /// d coordinates / dx (J_psi(x)) where [`Flow::rollout_origin`] was asked for it and the flow
+    /// uses it for [`Flow::rollout_sensitivity`]; `None` by default.
+    pub jacobian: Option<SMatrix<f64, N, N>>,
+}
+
+impl<const N: usize> RolloutOrigin<N> {
+    /// The default origin: x, with no coordinates of its own.
+    pub fn plain(x: &SVector<f64, N>) -> Self {
+        Self {
+            state: *x,
+            coordinates: *x,
+            jacobian: None,
+        }
+    }
+}
+
+/// One point of a rollout, phi_tau(x), with the velocity there and the flow's own data for its
+/// window bound ([`Flow::rollout_point`], [`Flow::rollout_window`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RolloutPoint<const N: usize> {
+    /// tau (s).
+    pub time: f64,
+    /// phi_tau(x).
+    pub state: SVector<f64, N>,
+    /// f(phi_tau(x)), the path's derivative d/dtau phi_tau(x).
+    pub velocity: SVector<f64, N>,
+    /// Flow-specific numbers computed with the state (the LieFlow DS: ||T_k'(b_k)||_F of each
+    /// coupling layer at this point); zero by default.
+    pub data: [f64; ROLLOUT_DATA],
+}
+
 /// A DS whose flow phi_tau(x) is known in closed form (paper, Sec. "Analytical DS").
 pub trait Flow<const N: usize>: DynamicalSystem<N> {
     /// phi_tau(x): the state reached from x after `tau` seconds (tau >= 0).
@@ -135,6 +180,76 @@ pub trait Flow<const N: usize>: DynamicalSystem<N> {
                 return;
             }
         }
+    }
+    /// The rollout's origin ([`RolloutOrigin`]), with d coordinates / dx when `jacobian` is set
+    /// and the flow has coordinates of its own. The default is [`RolloutOrigin::plain`].
+    fn rollout_origin(&self, x: &SVector<f64, N>, jacobian: bool) -> RolloutOrigin<N> {
+        let _ = jacobian;
+        RolloutOrigin::plain(x)
+    }
+    /// The rollout point at time `tau` of the rollout from `origin`, given an earlier point
+    /// `from` of the same rollout (flows may compute from either). The default is
+    /// [`Flow::flow`] from `from` over tau - from.time (the origin itself at tau = from.time) and
+    /// [`DynamicalSystem::velocity`] there, with zero data.
+    fn rollout_point(
+        &self,
+        origin: &RolloutOrigin<N>,
+        from: &RolloutPoint<N>,
+        tau: f64,
+    ) -> RolloutPoint<N> {
+        let _ = origin;
+        let state = if tau == from.time {
+            from.state
+        } else {
+            self.flow(&from.state, tau - from.time)
+        };
+        RolloutPoint {
+            time: tau,
+            state,
+            velocity: self.velocity(&state),
+            data: [0.0; ROLLOUT_DATA],
+        }
+    }
+    /// The window bounds ([`Flow::window`]) from a rollout point over [0, `width`]; they must
+    /// hold as [`Flow::window`]'s do. The default is [`Flow::window`] at the point's state.
+    fn rollout_window(
+        &self,
+        origin: &RolloutOrigin<N>,
+        point: &RolloutPoint<N>,
+        width: f64,
+    ) -> FlowWindow {
+        let _ = origin;
+        self.window(&point.state, width)
+    }
+    /// S(tau) = d phi_tau(x) / dx at a rollout point (x the origin's state). The default is
+    /// [`Flow::sensitivity`].
+    fn rollout_sensitivity(
+        &self,
+        origin: &RolloutOrigin<N>,
+        point: &RolloutPoint<N>,
+    ) -> SMatrix<f64, N, N> {
+        self.sensitivity(&origin.state, point.time)
+    }
+    /// Calls `visit(k, point at k step)` for k = 0..count, in order, until it breaks. The default
+    /// is [`Flow::sample_flow`] with [`DynamicalSystem::velocity`] at each state (zero data).
+    fn sample_rollout(
+        &self,
+        origin: &RolloutOrigin<N>,
+        step: f64,
+        count: usize,
+        visit: &mut dyn FnMut(usize, &RolloutPoint<N>) -> ControlFlow<()>,
+    ) {
+        self.sample_flow(&origin.state, step, count, &mut |k, y| {
+            visit(
+                k,
+                &RolloutPoint {
+                    time: k as f64 * step,
+                    state: *y,
+                    velocity: self.velocity(y),
+                    data: [0.0; ROLLOUT_DATA],
+                },
+            )
+        })
     }
 }
 
@@ -221,6 +336,41 @@ impl<const N: usize, T: Flow<N> + ?Sized> Flow<N> for &T {
     ) {
         (**self).sample_flow(x, step, count, visit)
     }
+    fn rollout_origin(&self, x: &SVector<f64, N>, jacobian: bool) -> RolloutOrigin<N> {
+        (**self).rollout_origin(x, jacobian)
+    }
+    fn rollout_point(
+        &self,
+        origin: &RolloutOrigin<N>,
+        from: &RolloutPoint<N>,
+        tau: f64,
+    ) -> RolloutPoint<N> {
+        (**self).rollout_point(origin, from, tau)
+    }
+    fn rollout_window(
+        &self,
+        origin: &RolloutOrigin<N>,
+        point: &RolloutPoint<N>,
+        width: f64,
+    ) -> FlowWindow {
+        (**self).rollout_window(origin, point, width)
+    }
+    fn rollout_sensitivity(
+        &self,
+        origin: &RolloutOrigin<N>,
+        point: &RolloutPoint<N>,
+    ) -> SMatrix<f64, N, N> {
+        (**self).rollout_sensitivity(origin, point)
+    }
+    fn sample_rollout(
+        &self,
+        origin: &RolloutOrigin<N>,
+        step: f64,
+        count: usize,
+        visit: &mut dyn FnMut(usize, &RolloutPoint<N>) -> ControlFlow<()>,
+    ) {
+        (**self).sample_rollout(origin, step, count, visit)
+    }
 }
 
 impl<const N: usize, T: Flow<N> + ?Sized> Flow<N> for Box<T> {
@@ -252,6 +402,41 @@ impl<const N: usize, T: Flow<N> + ?Sized> Flow<N> for Box<T> {
     ) {
         (**self).sample_flow(x, step, count, visit)
     }
+    fn rollout_origin(&self, x: &SVector<f64, N>, jacobian: bool) -> RolloutOrigin<N> {
+        (**self).rollout_origin(x, jacobian)
+    }
+    fn rollout_point(
+        &self,
+        origin: &RolloutOrigin<N>,
+        from: &RolloutPoint<N>,
+        tau: f64,
+    ) -> RolloutPoint<N> {
+        (**self).rollout_point(origin, from, tau)
+    }
+    fn rollout_window(
+        &self,
+        origin: &RolloutOrigin<N>,
+        point: &RolloutPoint<N>,
+        width: f64,
+    ) -> FlowWindow {
+        (**self).rollout_window(origin, point, width)
+    }
+    fn rollout_sensitivity(
+        &self,
+        origin: &RolloutOrigin<N>,
+        point: &RolloutPoint<N>,
+    ) -> SMatrix<f64, N, N> {
+        (**self).rollout_sensitivity(origin, point)
+    }
+    fn sample_rollout(
+        &self,
+        origin: &RolloutOrigin<N>,
+        step: f64,
+        count: usize,
+        visit: &mut dyn FnMut(usize, &RolloutPoint<N>) -> ControlFlow<()>,
+    ) {
+        (**self).sample_rollout(origin, step, count, visit)
+    }
 }
 
 impl<const N: usize, T: Flow<N> + ?Sized> Flow<N> for std::sync::Arc<T> {
@@ -282,6 +467,41 @@ impl<const N: usize, T: Flow<N> + ?Sized> Flow<N> for std::sync::Arc<T> {
         visit: &mut dyn FnMut(usize, &SVector<f64, N>) -> ControlFlow<()>,
     ) {
         (**self).sample_flow(x, step, count, visit)
+    }
+    fn rollout_origin(&self, x: &SVector<f64, N>, jacobian: bool) -> RolloutOrigin<N> {
+        (**self).rollout_origin(x, jacobian)
+    }
+    fn rollout_point(
+        &self,
+        origin: &RolloutOrigin<N>,
+        from: &RolloutPoint<N>,
+        tau: f64,
+    ) -> RolloutPoint<N> {
+        (**self).rollout_point(origin, from, tau)
+    }
+    fn rollout_window(
+        &self,
+        origin: &RolloutOrigin<N>,
+        point: &RolloutPoint<N>,
+        width: f64,
+    ) -> FlowWindow {
+        (**self).rollout_window(origin, point, width)
+    }
+    fn rollout_sensitivity(
+        &self,
+        origin: &RolloutOrigin<N>,
+        point: &RolloutPoint<N>,
+    ) -> SMatrix<f64, N, N> {
+        (**self).rollout_sensitivity(origin, point)
+    }
+    fn sample_rollout(
+        &self,
+        origin: &RolloutOrigin<N>,
+        step: f64,
+        count: usize,
+        visit: &mut dyn FnMut(usize, &RolloutPoint<N>) -> ControlFlow<()>,
+    ) {
+        (**self).sample_rollout(origin, step, count, visit)
     }
 }
 

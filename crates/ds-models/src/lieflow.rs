@@ -76,6 +76,8 @@ struct Layer {
     linear: [[f64; 3]; 3],
     /// ||C||_F + sum ||w_j|| ||omega_j|| >= ||T'(b)||_2 everywhere.
     slope_bound: f64,
+    /// K = sum ||w_j|| ||omega_j||^2, the Lipschitz constant of T' (and the bound of ||D^2 t||).
+    bend_bound: f64,
 }
 
 impl Layer {
@@ -268,6 +270,12 @@ impl LieBijection {
                     .map(|(w, om)| norm3(w) * norm3(om))
                     .sum::<f64>();
             finite("coupling slope bound", slope_bound)?;
+            let bend_bound = weights
+                .iter()
+                .zip(&frequencies)
+                .map(|(w, om)| norm3(w) * (om[0] * om[0] + om[1] * om[1] + om[2] * om[2]))
+                .sum::<f64>();
+            finite("coupling bend bound", bend_bound)?;
             layers.push(Layer {
                 mixing,
                 frequencies,
@@ -275,6 +283,7 @@ impl LieBijection {
                 weights,
                 linear,
                 slope_bound,
+                bend_bound,
             });
         }
         let chain_bound: f64 = layers
@@ -424,6 +433,11 @@ impl LyapunovFunction<6> for LieFlowLyapunov {
     fn value_and_gradient(&self, x: &Vector6<f64>) -> (f64, Vector6<f64>) {
         let (y, j) = self.bijection.forward_with_jacobian(x);
         (y.norm_squared(), 2.0 * j.transpose() * y)
+    }
+
+    /// ||psi(x)||^2 from one plain forward pass (no tangents).
+    fn value(&self, x: &Vector6<f64>) -> f64 {
+        self.bijection.forward(x).norm_squared()
     }
 
     /// (radius / L_inv)^2.

@@ -7,7 +7,7 @@ use crate::{
     check_horizon, check_limit, check_search, check_state, eta_cap, validate_common, BoundHorizon,
     Error, Horizon, HorizonCap, MinimiserKind, TimedSample, ValueFunction, ValueSample,
 };
-use ds_models::{all_finite, DynamicalSystem, Flow};
+use ds_models::{all_finite, DynamicalSystem, Flow, RolloutOrigin, RolloutPoint, ROLLOUT_DATA};
 use geometry::{SafetyFunction, SafetyValue};
 use nalgebra::{SMatrix, SVector};
 use std::ops::ControlFlow;
@@ -205,31 +205,63 @@ impl<D, S> ClosedFormValue<D, S> {
 
 /// The rollout of a closed-form flow from x, as the minimum search sees it: g(tau) = h(z(tau))
 /// on the relative path z(tau) = phi_tau(x) - v tau of the obstacle's motion (z = phi_tau(x) for
-/// a static obstacle; docs/math.md, "Moving obstacles").
+/// a static obstacle; docs/math.md, "Moving obstacles"). States come from the flow's rollout API
+/// (`Flow::rollout_point`): what the flow computes once per rollout (the LieFlow DS: psi(x)) is
+/// in `origin`, and each probe keeps the velocity and window data of its point.
 struct FlowPath<'a, D, S, M, const N: usize> {
     ds: &'a D,
     safety: &'a S,
-    x: &'a SVector<f64, N>,
+    origin: RolloutOrigin<N>,
     tracker: &'a mut Tracker<N>,
     time_tolerance: f64,
-    /// The start (time, state) of the grid interval being refined: states inside it are
-    /// computed from there, over a short time (for a spiral, a small rotation angle, which libm
-    /// evaluates far faster than the angle from tau = 0).
-    base: (f64, SVector<f64, N>),
+    /// The start of the grid interval being refined: states inside it may be computed from
+    /// there, over a short time (for a spiral, a small rotation angle, which libm evaluates far
+    /// faster than the angle from tau = 0).
+    base: RolloutPoint<N>,
     motion: M,
 }
 
+/// What a probe of a [`FlowPath`] keeps of its rollout point besides the state.
+#[derive(Clone, Copy, Debug)]
+struct PointExtra<const N: usize> {
+    velocity: SVector<f64, N>,
+    data: [f64; ROLLOUT_DATA],
+}
+
+/// The rollout point a probe was made at.
+#[inline]
+fn point_of<const N: usize>(p: &Probe<N, PointExtra<N>>) -> RolloutPoint<N> {
+    RolloutPoint {
+        time: p.t,
+        state: p.y,
+        velocity: p.extra.velocity,
+        data: p.extra.data,
+    }
+}
+
+/// The rollout point of the initial state, for a flow's `rollout_point` (the flow's defaults
+/// return x and f(x) from it).
+#[inline]
+fn initial_point<const N: usize>(x: &SVector<f64, N>) -> RolloutPoint<N> {
+    RolloutPoint {
+        time: 0.0,
+        state: *x,
+        velocity: SVector::zeros(),
+        data: [0.0; ROLLOUT_DATA],
+    }
+}
+
 impl<D: Flow<N>, S: SafetyFunction<N>, M: Motion<N>, const N: usize> FlowPath<'_, D, S, M, N> {
-    /// phi_t(x), from the current grid interval's start.
+    /// The rollout point at t, from the current grid interval's start.
     #[inline]
-    fn state(&self, t: f64) -> SVector<f64, N> {
-        self.ds.flow(&self.base.1, t - self.base.0)
+    fn point(&self, t: f64) -> RolloutPoint<N> {
+        self.ds.rollout_point(&self.origin, &self.base, t)
     }
 
-    /// The probe at time t where phi_t(x) = y is already known.
-    fn probe_at(&self, t: f64, y: &SVector<f64, N>) -> Result<Probe<N>, Error> {
-        let s = self.safety.evaluate(&self.motion.relative(y, t));
-        let f = self.motion.relative_velocity(&self.ds.velocity(y));
+    /// The probe at a rollout point, labelled with time t.
+    fn probe_at(&self, t: f64, p: &RolloutPoint<N>) -> Result<Probe<N, PointExtra<N>>, Error> {
+        let s = self.safety.evaluate(&self.motion.relative(&p.state, t));
+        let f = self.motion.relative_velocity(&p.velocity);
         let d = s.gradient.dot(&f);
         if !(s.value.is_finite() && d.is_finite()) {
             return Err(non_finite(&s.value, &s.gradient, &f));
@@ -238,20 +270,24 @@ impl<D: Flow<N>, S: SafetyFunction<N>, M: Motion<N>, const N: usize> FlowPath<'_
             t,
             g: s.value,
             d,
-            y: *y,
+            y: p.state,
             minimiser: false,
+            extra: PointExtra {
+                velocity: p.velocity,
+                data: p.data,
+            },
         })
     }
 
-    fn offer(&mut self, t: f64, y: &SVector<f64, N>, kind: MinimiserKind) -> Result<(), Error> {
-        let sensitivity = if t == 0.0 {
+    fn offer(&mut self, p: &Probe<N, PointExtra<N>>, kind: MinimiserKind) -> Result<(), Error> {
+        let sensitivity = if p.t == 0.0 {
             SMatrix::identity()
         } else {
-            self.ds.sensitivity(self.x, t)
+            self.ds.rollout_sensitivity(&self.origin, &point_of(p))
         };
-        let s = self.safety.evaluate(&self.motion.relative(y, t));
-        let f = self.motion.relative_velocity(&self.ds.velocity(y));
-        self.offer_with(t, &s, f, sensitivity, kind)
+        let s = self.safety.evaluate(&self.motion.relative(&p.y, p.t));
+        let f = self.motion.relative_velocity(&p.extra.velocity);
+        self.offer_with(p.t, &s, f, sensitivity, kind)
     }
 
     fn offer_with(
@@ -295,18 +331,20 @@ pub(crate) fn non_finite<const N: usize>(
 impl<D: Flow<N>, S: SafetyFunction<N>, M: Motion<N>, const N: usize> Path<N>
     for FlowPath<'_, D, S, M, N>
 {
-    fn probe(&mut self, t: f64) -> Result<Probe<N>, Error> {
-        let y = self.state(t);
-        self.probe_at(t, &y)
+    type Extra = PointExtra<N>;
+
+    fn probe(&mut self, t: f64) -> Result<Probe<N, PointExtra<N>>, Error> {
+        let p = self.point(t);
+        self.probe_at(t, &p)
     }
 
     /// A window of half-width b - a around phi_a covers [a, b]; with y = phi_t and
     /// z = phi_s in it, h(z) >= h(y) + g . (z - y) - c/2 ||z - y||^2 and
     /// ||z - y - f(y)(s - t)|| <= A (s - t)^2 / 2 give the bend G A + c F^2. On the relative
     /// path the ball is centred on z(a) with radius R + |v| (b - a), F is F + |v| and A unchanged.
-    fn bend(&self, a: &Probe<N>, b: &Probe<N>) -> (f64, f64) {
+    fn bend(&self, a: &Probe<N, PointExtra<N>>, b: &Probe<N, PointExtra<N>>) -> (f64, f64) {
         let width = b.t - a.t;
-        let window = self.ds.window(&a.y, width);
+        let window = self.ds.rollout_window(&self.origin, &point_of(a), width);
         let radius = self.motion.widen(window.radius, width);
         let speed = self.motion.faster(window.speed);
         let centre = self.motion.relative(&a.y, a.t);
@@ -317,22 +355,26 @@ impl<D: Flow<N>, S: SafetyFunction<N>, M: Motion<N>, const N: usize> Path<N>
         (bend, radius)
     }
 
-    fn ball_bound(&self, a: &Probe<N>, radius: f64) -> f64 {
+    fn ball_bound(&self, a: &Probe<N, PointExtra<N>>, radius: f64) -> f64 {
         self.safety
             .lower_bound_on_ball(&self.motion.relative(&a.y, a.t), radius)
     }
 
-    /// Brent's iterates keep what they computed, so that the minimiser's state, sensitivity, h
-    /// and f are not computed again.
-    fn locate(&mut self, a: &Probe<N>, b: &Probe<N>) -> Result<Probe<N>, Error> {
-        let (ds, safety, motion) = (self.ds, self.safety, self.motion);
+    /// Brent's iterates keep what they computed, so that the minimiser's state, h and f are not
+    /// computed again.
+    fn locate(
+        &mut self,
+        a: &Probe<N, PointExtra<N>>,
+        b: &Probe<N, PointExtra<N>>,
+    ) -> Result<Probe<N, PointExtra<N>>, Error> {
+        let (safety, motion) = (self.safety, self.motion);
         let mut last = None;
         let t = bracketed_root(
             |t| {
-                let y = self.state(t);
-                let s = safety.evaluate(&motion.relative(&y, t));
-                let f = motion.relative_velocity(&ds.velocity(&y));
-                last = Some((t, y, s, f));
+                let p = self.point(t);
+                let s = safety.evaluate(&motion.relative(&p.state, t));
+                let f = motion.relative_velocity(&p.velocity);
+                last = Some((t, p, s, f));
                 s.gradient.dot(&f)
             },
             a.t,
@@ -341,15 +383,16 @@ impl<D: Flow<N>, S: SafetyFunction<N>, M: Motion<N>, const N: usize> Path<N>
             b.d,
             self.time_tolerance,
         );
-        let (y, s, f) = match last {
-            Some((at, y, s, f)) if at == t => (y, s, f),
+        let (p, s, f) = match last {
+            Some((at, p, s, f)) if at == t => (p, s, f),
             _ => {
-                let y = self.state(t);
-                let s = safety.evaluate(&motion.relative(&y, t));
-                (y, s, motion.relative_velocity(&ds.velocity(&y)))
+                let p = self.point(t);
+                let s = safety.evaluate(&motion.relative(&p.state, t));
+                let f = motion.relative_velocity(&p.velocity);
+                (p, s, f)
             }
         };
-        let sensitivity = ds.sensitivity(self.x, t);
+        let sensitivity = self.ds.rollout_sensitivity(&self.origin, &p);
         let d = s.gradient.dot(&f);
         if !(s.value.is_finite() && d.is_finite()) {
             return Err(non_finite(&s.value, &s.gradient, &f));
@@ -359,8 +402,12 @@ impl<D: Flow<N>, S: SafetyFunction<N>, M: Motion<N>, const N: usize> Path<N>
             t,
             g: s.value,
             d,
-            y,
+            y: p.state,
             minimiser: true,
+            extra: PointExtra {
+                velocity: p.velocity,
+                data: p.data,
+            },
         })
     }
 }
@@ -411,13 +458,15 @@ impl<D, S> ClosedFormValue<D, S> {
         check_horizon(&horizon)?;
         let t_end = horizon.time;
         let mut tracker = Tracker::new(settings.tie_tolerance);
+        let origin = self.ds.rollout_origin(x, false);
+        let initial = self.ds.rollout_point(&origin, &initial_point(x), 0.0);
         let mut path = FlowPath {
             ds: &self.ds,
             safety: &self.safety,
-            x,
+            origin,
             tracker: &mut tracker,
             time_tolerance: settings.time_tolerance,
-            base: (0.0, *x),
+            base: initial,
             motion,
         };
         let mut search = Search::new(
@@ -426,10 +475,10 @@ impl<D, S> ClosedFormValue<D, S> {
             settings.tie_tolerance,
             settings.max_refinements,
         );
-        let start = path.probe_at(0.0, x)?;
+        let start = path.probe_at(0.0, &initial)?;
         search.attained(start.g);
         if start.d >= 0.0 || t_end == 0.0 {
-            path.offer(0.0, x, MinimiserKind::Start)?;
+            path.offer(&start, MinimiserKind::Start)?;
         }
         if t_end > 0.0 {
             // Intervals no longer than the flow's time scale, so that the window bounds stay
@@ -474,12 +523,13 @@ impl<D, S> ClosedFormValue<D, S> {
             let mut previous = start;
             let mut fault = None;
             let mut stopped = false;
-            self.ds.sample_flow(x, dt, n + 1, &mut |k, y| {
+            let origin = path.origin;
+            self.ds.sample_rollout(&origin, dt, n + 1, &mut |k, point| {
                 if k == 0 {
                     return ControlFlow::Continue(());
                 }
                 let t = if k == n { t_end } else { k as f64 * dt };
-                let probe = match path.probe_at(t, y) {
+                let probe = match path.probe_at(t, point) {
                     Ok(p) => p,
                     Err(e) => {
                         fault = Some(e);
@@ -487,13 +537,13 @@ impl<D, S> ClosedFormValue<D, S> {
                     }
                 };
                 search.attained(probe.g);
-                path.base = (previous.t, previous.y);
+                path.base = point_of(&previous);
                 if let Err(e) = certify(&mut path, &mut search, previous, probe) {
                     fault = Some(e);
                     return ControlFlow::Break(());
                 }
                 previous = probe;
-                if stop_early && k % STOP_CHECK == 0 && beyond(y, search.best) {
+                if stop_early && k % STOP_CHECK == 0 && beyond(&point.state, search.best) {
                     stopped = true;
                     return ControlFlow::Break(());
                 }
@@ -503,7 +553,7 @@ impl<D, S> ClosedFormValue<D, S> {
                 return Err(e);
             }
             if previous.d < 0.0 && !stopped {
-                path.offer(t_end, &previous.y, MinimiserKind::HorizonEnd)?;
+                path.offer(&previous, MinimiserKind::HorizonEnd)?;
             }
         }
         tracker.finish(&horizon, self.cap, &search)
@@ -554,13 +604,14 @@ mod tests {
             let v = Vector2::new(uniform(-2.0, 2.0), uniform(-2.0, 2.0));
             let motion = Constant::new(&v).unwrap();
             let mut tracker = Tracker::new(1e-9);
+            let origin = ds.rollout_origin(&x, false);
             let mut path = FlowPath {
                 ds,
                 safety,
-                x: &x,
+                origin,
                 tracker: &mut tracker,
                 time_tolerance: 1e-12,
-                base: (0.0, x),
+                base: ds.rollout_point(&origin, &initial_point(&x), 0.0),
                 motion,
             };
             let ta = uniform(0.0, 5.0);

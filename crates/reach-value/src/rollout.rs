@@ -352,6 +352,7 @@ impl<'a, D: DynamicalSystem<N>, S: SafetyFunction<N>, M: Motion<N>, const N: usi
             d,
             y: *y,
             minimiser: false,
+            extra: (),
         })
     }
 }
@@ -359,6 +360,8 @@ impl<'a, D: DynamicalSystem<N>, S: SafetyFunction<N>, M: Motion<N>, const N: usi
 impl<D: DynamicalSystem<N>, S: SafetyFunction<N>, M: Motion<N>, const N: usize> Path<N>
     for StepPath<'_, D, S, M, N>
 {
+    type Extra = ();
+
     fn probe(&mut self, t: f64) -> Result<Probe<N>, Error> {
         let (y, dy) = self.state(t);
         self.probe_state(t, &y, &dy)
@@ -638,6 +641,7 @@ impl<'a, D: DynamicalSystem<N>, S: SafetyFunction<N>, M: Motion<N>, const N: usi
                 d: d0,
                 y: *x,
                 minimiser: false,
+                extra: (),
             },
             stopped: None,
         };

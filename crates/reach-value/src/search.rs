@@ -28,9 +28,10 @@ use nalgebra::SVector;
 /// Depth limit of the bisection (an interval is split at most this many times).
 pub(crate) const MAX_DEPTH: usize = 60;
 
-/// g and g' at one time, with the state there.
+/// g and g' at one time, with the state there (and whatever else the path keeps of that point,
+/// `extra`: a closed-form flow's velocity and window data).
 #[derive(Clone, Copy, Debug)]
-pub(crate) struct Probe<const N: usize> {
+pub(crate) struct Probe<const N: usize, X = ()> {
     /// tau (s).
     pub t: f64,
     /// g(tau) = h(phi_tau(x)).
@@ -41,22 +42,30 @@ pub(crate) struct Probe<const N: usize> {
     pub y: SVector<f64, N>,
     /// The probe is a located local minimiser (the end of the split of a bracket).
     pub minimiser: bool,
+    /// What the path keeps of the point besides the state.
+    pub extra: X,
 }
 
 /// What the search needs of a path: probes, bounds over an interval, and the location of a
 /// bracketed minimiser (which the path offers to its candidate tracker).
 pub(crate) trait Path<const N: usize> {
+    /// What a probe keeps besides the state ([`Probe::extra`]).
+    type Extra: Copy;
     /// g, g' and the state at time t; an error for a non-finite h, grad h or velocity.
-    fn probe(&mut self, t: f64) -> Result<Probe<N>, Error>;
+    fn probe(&mut self, t: f64) -> Result<Probe<N, Self::Extra>, Error>;
     /// m such that g(t) >= g(s) + g'(s) (t - s) - m (t - s)^2 / 2 for s, t in [a, b]
     /// (+infinity when unknown), and the radius of a ball around a's state that contains the
     /// path on [a, b].
-    fn bend(&self, a: &Probe<N>, b: &Probe<N>) -> (f64, f64);
+    fn bend(&self, a: &Probe<N, Self::Extra>, b: &Probe<N, Self::Extra>) -> (f64, f64);
     /// A lower bound of h over the ball of `radius` around a's state.
-    fn ball_bound(&self, a: &Probe<N>, radius: f64) -> f64;
+    fn ball_bound(&self, a: &Probe<N, Self::Extra>, radius: f64) -> f64;
     /// Locates the minimiser in the bracket [a, b] (g'(a) < 0 <= g'(b)), offers it as a candidate
     /// and returns its probe.
-    fn locate(&mut self, a: &Probe<N>, b: &Probe<N>) -> Result<Probe<N>, Error>;
+    fn locate(
+        &mut self,
+        a: &Probe<N, Self::Extra>,
+        b: &Probe<N, Self::Extra>,
+    ) -> Result<Probe<N, Self::Extra>, Error>;
 }
 
 /// The running state of one search.
@@ -152,18 +161,20 @@ pub(crate) fn taylor_lower_bound(
 pub(crate) fn certify<const N: usize, P: Path<N>>(
     path: &mut P,
     search: &mut Search,
-    a: Probe<N>,
-    b: Probe<N>,
+    a: Probe<N, P::Extra>,
+    b: Probe<N, P::Extra>,
 ) -> Result<(), Error> {
     // The common case, inline: an interval that is no bracket and whose Taylor envelopes stay
     // above the threshold.
+    let mut known = None;
     if !(a.d < 0.0 && b.d >= 0.0) {
-        let (bend, _) = path.bend(&a, &b);
-        if taylor_certifies(a.t, a.g, a.d, b.t, b.g, b.d, bend, search.threshold()) {
+        let bend = path.bend(&a, &b);
+        if taylor_certifies(a.t, a.g, a.d, b.t, b.g, b.d, bend.0, search.threshold()) {
             return Ok(());
         }
+        known = Some(bend);
     }
-    refine(path, search, &a, &b, 0)
+    refine(path, search, &a, &b, 0, known)
 }
 
 /// Whether [`taylor_lower_bound`] >= `threshold`, without its division where an end already
@@ -192,14 +203,19 @@ fn taylor_certifies(
     taylor_lower_bound(t_a, g_a, d_a, t_b, g_b, d_b, m) >= threshold
 }
 
+/// `known`: the interval's [`Path::bend`], where the caller has it already.
 fn refine<const N: usize, P: Path<N>>(
     path: &mut P,
     search: &mut Search,
-    a: &Probe<N>,
-    b: &Probe<N>,
+    a: &Probe<N, P::Extra>,
+    b: &Probe<N, P::Extra>,
     depth: usize,
+    known: Option<(f64, f64)>,
 ) -> Result<(), Error> {
-    let (bend, radius) = path.bend(a, b);
+    let (bend, radius) = match known {
+        Some(bend) => bend,
+        None => path.bend(a, b),
+    };
     let taylor = taylor_lower_bound(a.t, a.g, a.d, b.t, b.g, b.d, bend);
     if a.d < 0.0 && b.d >= 0.0 && !a.minimiser && !b.minimiser && depth < MAX_DEPTH {
         // A bracket whose whole interval lies above the best value by more than the tie
@@ -210,8 +226,8 @@ fn refine<const N: usize, P: Path<N>>(
         let m = path.locate(a, b)?;
         search.attained(m.g);
         if m.t > a.t && m.t < b.t {
-            refine(path, search, a, &m, depth + 1)?;
-            return refine(path, search, &m, b, depth + 1);
+            refine(path, search, a, &m, depth + 1, None)?;
+            return refine(path, search, &m, b, depth + 1, None);
         }
     }
     let threshold = search.threshold();
@@ -252,8 +268,8 @@ fn refine<const N: usize, P: Path<N>>(
     search.budget -= 1;
     let m = path.probe(mid)?;
     search.attained(m.g);
-    refine(path, search, a, &m, depth + 1)?;
-    refine(path, search, &m, b, depth + 1)
+    refine(path, search, a, &m, depth + 1, None)?;
+    refine(path, search, &m, b, depth + 1, None)
 }
 
 /// Which piece of a split is the one its envelope certifies.
@@ -276,7 +292,12 @@ const OVERSHOOT: f64 = 1.9;
 /// would need as many probes as the bit depth of the tolerance. Where that piece is negligible (a
 /// flat stretch at the threshold), at the midpoint.
 #[inline]
-fn split<const N: usize>(a: &Probe<N>, b: &Probe<N>, bend: f64, threshold: f64) -> (f64, Side) {
+fn split<const N: usize, X>(
+    a: &Probe<N, X>,
+    b: &Probe<N, X>,
+    bend: f64,
+    threshold: f64,
+) -> (f64, Side) {
     let w = b.t - a.t;
     let mid = 0.5 * (a.t + b.t);
     if !(bend > 0.0 && bend.is_finite()) {
@@ -360,6 +381,7 @@ mod tests {
             d,
             y: nalgebra::Vector2::zeros(),
             minimiser: false,
+            extra: (),
         };
         let a = probe(3.8001858727481657, -0.1668735666187897, 0.148390875611207);
         let b = probe(3.9885604115374718, -0.10801578151505897, 0.6067848634527417);

@@ -191,17 +191,32 @@ impl<D, S> SoftminValue<D, S> {
         let horizon = self.bound.time(ds.certificate(), x);
         check_horizon(&horizon)?;
         let dt = horizon.time / (n - 1) as f64;
-        // Pass 1: the minimum (for the log-sum-exp shift), the gap and the lower bound. Pass 2:
-        // weights and gradient.
+        // One pass over the rollout (the flow's rollout API: psi(x), and J_psi(x) for the
+        // gradient, once per evaluation for the LieFlow DS): the minimum, the gap and the lower
+        // bound, and the log-sum-exp with its gradient shifted by the minimum so far (when a
+        // lower sample arrives, the sums are rescaled by e^{-beta (old - new)} <= 1, so no
+        // exponent is positive).
+        let origin = ds.rollout_origin(x, gradient);
         let mut sampled = f64::INFINITY;
         let mut argmin = 0;
         let mut gap: f64 = 0.0;
         let mut lower_bound = f64::INFINITY;
         let mut finite = true;
-        ds.sample_flow(x, dt, n, &mut |k, y| {
-            let d = safety.value(y);
+        let mut sum = 0.0;
+        let mut grad = SVector::<f64, N>::zeros();
+        ds.sample_rollout(&origin, dt, n, &mut |k, point| {
+            let y = &point.state;
+            let s = if gradient {
+                safety.evaluate(y)
+            } else {
+                geometry::SafetyValue {
+                    value: safety.value(y),
+                    gradient: SVector::zeros(),
+                }
+            };
+            let d = s.value;
             let l = if k + 1 < n {
-                safety.lower_bound_on_ball(y, ds.window(y, dt).radius)
+                safety.lower_bound_on_ball(y, ds.rollout_window(&origin, point, dt).radius)
             } else {
                 d
             };
@@ -210,11 +225,23 @@ impl<D, S> SoftminValue<D, S> {
                 return ControlFlow::Break(());
             }
             if d < sampled {
+                if sampled.is_finite() {
+                    let rescale = (-beta * (sampled - d)).exp();
+                    sum *= rescale;
+                    grad *= rescale;
+                }
                 sampled = d;
                 argmin = k;
             }
             gap = gap.max(d - l);
             lower_bound = lower_bound.min(l);
+            let w = (-beta * (d - sampled)).exp();
+            sum += w;
+            if gradient {
+                let along = s.gradient.dot(&point.velocity) * (k as f64 / (n - 1) as f64);
+                let sensitivity = ds.rollout_sensitivity(&origin, point);
+                grad += w * (sensitivity.transpose() * s.gradient + along * horizon.gradient);
+            }
             ControlFlow::Continue(())
         });
         if !finite {
@@ -222,22 +249,6 @@ impl<D, S> SoftminValue<D, S> {
                 what: "safety function h or its ball bound along the rollout",
             });
         }
-        let mut sum = 0.0;
-        let mut grad = SVector::<f64, N>::zeros();
-        ds.sample_flow(x, dt, n, &mut |k, y| {
-            if gradient {
-                let s = safety.evaluate(y);
-                let w = (-beta * (s.value - sampled)).exp();
-                sum += w;
-                let tau = k as f64 * dt;
-                let along = s.gradient.dot(&ds.velocity(y)) * (k as f64 / (n - 1) as f64);
-                grad += w
-                    * (ds.sensitivity(x, tau).transpose() * s.gradient + along * horizon.gradient);
-            } else {
-                sum += (-beta * (safety.value(y) - sampled)).exp();
-            }
-            ControlFlow::Continue(())
-        });
         let softmin = sampled - sum.ln() / beta;
         let grad = grad / sum;
         if !(softmin.is_finite() && all_finite(&grad)) {

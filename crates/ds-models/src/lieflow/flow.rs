@@ -3,7 +3,7 @@
 //! bounds").
 
 use super::{shear_norm, LieBijection, LieFlowDs, MAX_LIE_LAYERS, ORTHOGONALITY_TOLERANCE};
-use crate::{Flow, FlowWindow};
+use crate::{Flow, FlowWindow, RolloutOrigin, RolloutPoint, ROLLOUT_DATA};
 use nalgebra::{Matrix6, Vector6};
 use std::ops::ControlFlow;
 
@@ -25,15 +25,58 @@ impl LieBijection {
     /// and a composition h o g has ||D^2(h o g)|| <= M_h L_g^2 + L_h M_g. Both are multiplied by
     /// max S and rounded up by a relative 1e-9. NaN for a non-finite centre.
     pub fn inverse_bounds_on_ball(&self, centre: &Vector6<f64>, radius: f64) -> (f64, f64) {
+        let mut columns = [];
+        let (_, slopes) = self.inverse_pass(centre, &mut columns);
+        self.inverse_bounds_from_slopes(centre, &slopes, radius)
+    }
+
+    /// [`LieBijection::inverse_bounds_on_ball`] from the slopes ||T_k'(b_k)||_F (indexed by
+    /// layer) at the conditioner inputs of the inverse pass from `centre`, as
+    /// [`LieBijection::inverse_pass`] returns them: no pass of its own.
+    pub(super) fn inverse_bounds_from_slopes(
+        &self,
+        centre: &Vector6<f64>,
+        slopes: &[f64; MAX_LIE_LAYERS],
+        radius: f64,
+    ) -> (f64, f64) {
         let q = 1.0 + 3.0 * ORTHOGONALITY_TOLERANCE;
-        let mut z: [f64; 6] = std::array::from_fn(|k| centre[k] + self.offset[k]);
         // Rounding of the pushed centres, as an absolute widening of the ball.
         let mut r = radius.max(0.0) + 1e-12 * (1.0 + centre.norm());
         let (mut l, mut m) = (1.0f64, 0.0f64);
-        for layer in self.layers.iter().rev() {
+        for (layer, &frobenius) in self.layers.iter().zip(slopes).rev() {
+            let g = (frobenius + layer.bend_bound * r).min(layer.slope_bound);
+            let lh = q * shear_norm(g);
+            let mh = q * layer.bend_bound;
+            m = mh * l * l + lh * m;
+            l *= lh;
+            r *= lh;
+        }
+        let max = self.scales.iter().copied().fold(0.0, f64::max);
+        let slack = 1.0 + ROUNDING;
+        (max * l * slack, max * m * slack)
+    }
+
+    /// One inverse pass from the latent point `u`: psi^-1(u), each column v of `columns`
+    /// replaced by its pull-back S J_Phi^-1 v there (J_psi(psi^-1(u))^-1 v), and
+    /// ||T_k'(b_k)||_F of every layer k at its conditioner input b_k (indexed by layer). Each
+    /// layer evaluates one sin_cos per feature and T_k'(b_k) once, for the shift, the slope and
+    /// every column (docs/math.md, "SE(3) LieFlow: flow, sensitivity and window bounds").
+    #[inline]
+    pub(super) fn inverse_pass<const C: usize>(
+        &self,
+        u: &Vector6<f64>,
+        columns: &mut [[f64; 6]; C],
+    ) -> (Vector6<f64>, [f64; MAX_LIE_LAYERS]) {
+        let mut slopes = [0.0; MAX_LIE_LAYERS];
+        let mut z: [f64; 6] = std::array::from_fn(|k| u[k] + self.offset[k]);
+        for (layer, slope) in self.layers.iter().zip(slopes.iter_mut()).rev() {
             let b = [z[3], z[4], z[5]];
+            let mut t = [0.0; 3];
+            for (r, tr) in t.iter_mut().enumerate() {
+                let c = &layer.linear[r];
+                *tr = b[0] * c[0] + b[1] * c[1] + b[2] * c[2];
+            }
             let mut tp = layer.linear;
-            let mut k_sum = 0.0;
             for ((om, &be), w) in layer
                 .frequencies
                 .iter()
@@ -41,74 +84,105 @@ impl LieBijection {
                 .zip(&layer.weights)
             {
                 let arg = b[0] * om[0] + b[1] * om[1] + b[2] * om[2] + be;
-                let s = arg.sin();
-                for (row, wr) in tp.iter_mut().zip(w) {
-                    for (entry, oc) in row.iter_mut().zip(om) {
-                        *entry -= wr * s * oc;
+                let (sin, cos) = arg.sin_cos();
+                for r in 0..3 {
+                    t[r] += cos * w[r];
+                    let ws = w[r] * sin;
+                    for (entry, oc) in tp[r].iter_mut().zip(om) {
+                        *entry -= ws * oc;
                     }
                 }
-                let o2 = om[0] * om[0] + om[1] * om[1] + om[2] * om[2];
-                k_sum += (w[0] * w[0] + w[1] * w[1] + w[2] * w[2]).sqrt() * o2;
             }
-            let frobenius = tp.iter().flatten().map(|v| v * v).sum::<f64>().sqrt();
-            let g = (frobenius + k_sum * r).min(layer.slope_bound);
-            let lh = q * shear_norm(g);
-            let mh = q * k_sum;
-            m = mh * l * l + lh * m;
-            l *= lh;
-            r *= lh;
-            let t = layer.shift(&b);
+            *slope = tp.iter().flatten().map(|v| v * v).sum::<f64>().sqrt();
             for i in 0..3 {
                 z[i] -= t[i];
             }
             z = layer.unmix(&z);
-        }
-        let max = self.scales.iter().copied().fold(0.0, f64::max);
-        let slack = 1.0 + ROUNDING;
-        (max * l * slack, max * m * slack)
-    }
-
-    /// psi^-1(y) with the conditioner input b_k of every layer at the point reached (the b half
-    /// is left unchanged by the layer's shift, so the inverse pass sees the forward pass's
-    /// inputs).
-    #[inline]
-    pub(super) fn inverse_with_inputs(
-        &self,
-        y: &Vector6<f64>,
-    ) -> (Vector6<f64>, [[f64; 3]; MAX_LIE_LAYERS]) {
-        let mut inputs = [[0.0; 3]; MAX_LIE_LAYERS];
-        let mut z: [f64; 6] = std::array::from_fn(|k| y[k] + self.offset[k]);
-        for (l, input) in self.layers.iter().zip(inputs.iter_mut()).rev() {
-            *input = [z[3], z[4], z[5]];
-            let t = l.shift(input);
-            for r in 0..3 {
-                z[r] -= t[r];
+            for v in columns.iter_mut() {
+                let vb = [v[3], v[4], v[5]];
+                for (vi, row) in v.iter_mut().zip(&tp) {
+                    *vi -= row[0] * vb[0] + row[1] * vb[1] + row[2] * vb[2];
+                }
+                *v = layer.unmix(v);
             }
-            z = l.unmix(&z);
+        }
+        for v in columns.iter_mut() {
+            for (vk, s) in v.iter_mut().zip(&self.scales) {
+                *vk *= s;
+            }
         }
         (
             Vector6::from_fn(|k, _| self.attractor[k] + self.scales[k] * z[k]),
-            inputs,
+            slopes,
         )
     }
 }
 
 impl LieFlowDs {
-    /// The window bounds from the latent start u0 = psi(y) (docs/math.md, "LieFlow flow and
-    /// window bounds").
+    /// The window bounds from the latent start u0 = psi(y), with the slopes of the inverse
+    /// pass from u0 (docs/math.md, "LieFlow flow and window bounds").
     #[inline]
-    fn window_of_latent(&self, u0: &Vector6<f64>, width: f64) -> FlowWindow {
+    fn window_of_latent(
+        &self,
+        u0: &Vector6<f64>,
+        slopes: &[f64; MAX_LIE_LAYERS],
+        width: f64,
+    ) -> FlowWindow {
         let alpha = self.rate;
         let n = u0.norm();
         // 1 - e^{-alpha w}, without cancellation for small widths: the latent segment
         // [e^{-alpha w} u0, u0] lies in the ball of this radius around u0.
         let reach = n * -(-alpha * width.max(0.0)).exp_m1();
-        let (l, m) = self.bijection.inverse_bounds_on_ball(u0, reach);
+        let (l, m) = self.bijection.inverse_bounds_from_slopes(u0, slopes, reach);
         let slack = 1.0 + ROUNDING;
         FlowWindow {
             radius: l * reach * slack,
             speed: alpha * l * n * slack,
             acceleration: alpha * alpha * n * (m * n + l) * slack,
+        }
+    }
+
+    /// phi_tau(x) and S(tau) = J_psi(phi_tau x)^-1 e^{-alpha tau} J_psi(x) from y0 = psi(x) and
+    /// J_psi(x): one inverse pass pulls the six columns back.
+    #[inline]
+    fn sensitivity_from(
+        &self,
+        y0: &Vector6<f64>,
+        j0: &Matrix6<f64>,
+        tau: f64,
+    ) -> (Vector6<f64>, Matrix6<f64>) {
+        let decay = (-self.rate * tau).exp();
+        let mut columns: [[f64; 6]; 6] =
+            std::array::from_fn(|c| std::array::from_fn(|r| decay * j0[(r, c)]));
+        let (xt, _) = self.bijection.inverse_pass(&(y0 * decay), &mut columns);
+        (xt, Matrix6::from_fn(|r, c| columns[c][r]))
+    }
+
+    /// The latent point e^{-alpha tau} psi(x) of the rollout from `origin` at tau.
+    #[inline]
+    fn latent_at(&self, origin: &RolloutOrigin<6>, tau: f64) -> Vector6<f64> {
+        origin.coordinates * (-self.rate * tau).exp()
+    }
+
+    /// The rollout point at the latent point u = e^{-alpha tau} psi(x): one inverse pass gives
+    /// the state, the velocity J_psi^-1 (-alpha u) and the slopes (docs/math.md, "SE(3) LieFlow:
+    /// flow, sensitivity and window bounds"). At tau = 0 the state is x itself.
+    #[inline]
+    fn point_at_latent(
+        &self,
+        origin: &RolloutOrigin<6>,
+        u: &Vector6<f64>,
+        tau: f64,
+    ) -> RolloutPoint<6> {
+        let mut columns = [std::array::from_fn(|k| -self.rate * u[k])];
+        let (state, slopes) = self.bijection.inverse_pass(u, &mut columns);
+        let mut data = [0.0; ROLLOUT_DATA];
+        data[..MAX_LIE_LAYERS].copy_from_slice(&slopes);
+        RolloutPoint {
+            time: tau,
+            state: if tau == 0.0 { origin.state } else { state },
+            velocity: Vector6::from(columns[0]),
+            data,
         }
     }
 }
@@ -128,17 +202,7 @@ impl Flow<6> for LieFlowDs {
     /// J_psi^-1 from the layer-by-layer pull-back at the conditioner inputs of the inverse pass.
     fn flow_and_sensitivity(&self, x: &Vector6<f64>, tau: f64) -> (Vector6<f64>, Matrix6<f64>) {
         let (y0, j0) = self.bijection.forward_with_jacobian(x);
-        let decay = (-self.rate * tau).exp();
-        let (xt, inputs) = self.bijection.inverse_with_inputs(&(y0 * decay));
-        let mut s = Matrix6::zeros();
-        for c in 0..6 {
-            let v: [f64; 6] = std::array::from_fn(|r| decay * j0[(r, c)]);
-            let col = self.bijection.pull_back(&inputs, v);
-            for r in 0..6 {
-                s[(r, c)] = col[r];
-            }
-        }
-        (xt, s)
+        self.sensitivity_from(&y0, &j0, tau)
     }
 
     /// For 0 <= s <= w, with u0 = psi(y), n = ||u0||, the path is x(s) = psi^-1(u(s)),
@@ -148,7 +212,10 @@ impl Flow<6> for LieFlowDs {
     /// bounds"); each raised
     /// by a relative 1e-9 for rounding. NaN at a non-finite y (so never read as certified).
     fn window(&self, y: &Vector6<f64>, width: f64) -> FlowWindow {
-        self.window_of_latent(&self.bijection.forward(y), width)
+        let u0 = self.bijection.forward(y);
+        let mut columns = [];
+        let (_, slopes) = self.bijection.inverse_pass(&u0, &mut columns);
+        self.window_of_latent(&u0, &slopes, width)
     }
 
     /// 1 / (8 alpha): over that time the latent state shrinks by at most e^{-1/8} (12%), so the
@@ -158,6 +225,74 @@ impl Flow<6> for LieFlowDs {
     /// bounds").
     fn time_scale(&self) -> f64 {
         TIME_SCALE_FRACTION / self.rate
+    }
+
+    /// psi(x) (and J_psi(x) with `jacobian`), once per rollout.
+    fn rollout_origin(&self, x: &Vector6<f64>, jacobian: bool) -> RolloutOrigin<6> {
+        let (coordinates, jacobian) = if jacobian {
+            let (y, j) = self.bijection.forward_with_jacobian(x);
+            (y, Some(j))
+        } else {
+            (self.bijection.forward(x), None)
+        };
+        RolloutOrigin {
+            state: *x,
+            coordinates,
+            jacobian,
+        }
+    }
+
+    /// From the latent point e^{-alpha tau} psi(x) (`from` is not needed): one inverse pass.
+    fn rollout_point(
+        &self,
+        origin: &RolloutOrigin<6>,
+        from: &RolloutPoint<6>,
+        tau: f64,
+    ) -> RolloutPoint<6> {
+        let _ = from;
+        self.point_at_latent(origin, &self.latent_at(origin, tau), tau)
+    }
+
+    /// [`Flow::window`]'s bounds from the point's latent state and its slopes: no pass.
+    fn rollout_window(
+        &self,
+        origin: &RolloutOrigin<6>,
+        point: &RolloutPoint<6>,
+        width: f64,
+    ) -> FlowWindow {
+        let mut slopes = [0.0; MAX_LIE_LAYERS];
+        slopes.copy_from_slice(&point.data[..MAX_LIE_LAYERS]);
+        self.window_of_latent(&self.latent_at(origin, point.time), &slopes, width)
+    }
+
+    /// With the origin's J_psi(x): one inverse pass for the six columns.
+    fn rollout_sensitivity(
+        &self,
+        origin: &RolloutOrigin<6>,
+        point: &RolloutPoint<6>,
+    ) -> Matrix6<f64> {
+        match &origin.jacobian {
+            Some(j0) => self.sensitivity_from(&origin.coordinates, j0, point.time).1,
+            None => self.sensitivity(&origin.state, point.time),
+        }
+    }
+
+    /// psi(x) once (the origin), then one inverse pass per sample.
+    fn sample_rollout(
+        &self,
+        origin: &RolloutOrigin<6>,
+        step: f64,
+        count: usize,
+        visit: &mut dyn FnMut(usize, &RolloutPoint<6>) -> ControlFlow<()>,
+    ) {
+        for k in 0..count {
+            let tau = k as f64 * step;
+            let point =
+                self.point_at_latent(origin, &self.latent_flow(&origin.coordinates, tau), tau);
+            if visit(k, &point).is_break() {
+                return;
+            }
+        }
     }
 
     /// psi(x) once, then psi^-1 of each latent sample: half the work of a flow per sample.

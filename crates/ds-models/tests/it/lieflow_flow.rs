@@ -144,3 +144,84 @@ fn flow_composes_and_samples_agree() {
     });
     assert_eq!(seen, 20);
 }
+
+/// The rollout API (one latent point psi(x) per rollout, one inverse pass per point) against
+/// the plain flow: the state and velocity of every point agree with `flow` and `velocity` there,
+/// its window bounds with `window` at its state (and hold on sampled windows of the path from
+/// it), its sensitivity (with and without the origin's J_psi) with `sensitivity`; the sampled
+/// rollout gives the same points.
+#[test]
+fn rollout_points_agree_with_the_plain_flow() {
+    let mut rng = SmallRng::seed_from_u64(25);
+    let (mut worst_window, mut worst_sensitivity) = (0.0f64, 0.0f64);
+    for seed in 0..4 {
+        let ds = LieFlowDs::new(random_parameters(500 + seed)).unwrap();
+        for _ in 0..40 {
+            let x = state(&mut rng);
+            let plain = ds.rollout_origin(&x, false);
+            let with_jacobian = ds.rollout_origin(&x, true);
+            assert_eq!(plain.coordinates, ds.bijection().forward(&x));
+            assert!(plain.jacobian.is_none() && with_jacobian.jacobian.is_some());
+            let start = ds.rollout_point(&plain, &unused_point(&x), 0.0);
+            assert_eq!(start.state, x);
+            assert!((start.velocity - ds.velocity(&x)).norm() < 1e-12 * (1.0 + x.norm()));
+            let tau = rng.random_range(0.0..5.0);
+            let p = ds.rollout_point(&plain, &start, tau);
+            let y = Flow::flow(&ds, &x, tau);
+            assert!((p.state - y).norm() < 1e-12, "{}", (p.state - y).norm());
+            assert!((p.velocity - ds.velocity(&y)).norm() < 1e-12 * (1.0 + p.velocity.norm()));
+            let width = ds.time_scale() * rng.random_range(0.001..8.0);
+            let (w, reference) = (
+                ds.rollout_window(&plain, &p, width),
+                ds.window(&p.state, width),
+            );
+            for (a, b) in [
+                (w.radius, reference.radius),
+                (w.speed, reference.speed),
+                (w.acceleration, reference.acceleration),
+            ] {
+                worst_window = worst_window.max((a - b).abs() / b.abs().max(1e-300));
+            }
+            for k in 0..=100 {
+                let s = width * k as f64 / 100.0;
+                let z = Flow::flow(&ds, &p.state, s);
+                let (f, j) = ds.velocity_and_jacobian(&z);
+                assert!((z - p.state).norm() <= w.radius + 1e-13);
+                assert!(f.norm() <= w.speed && (j * f).norm() <= w.acceleration);
+            }
+            let s_ref = ds.sensitivity(&x, tau);
+            for origin in [&plain, &with_jacobian] {
+                let s = ds.rollout_sensitivity(origin, &p);
+                worst_sensitivity =
+                    worst_sensitivity.max((s - s_ref).norm() / (1.0 + s_ref.norm()));
+            }
+            let mut seen = 0;
+            ds.sample_rollout(&plain, 0.25, 12, &mut |k, q| {
+                let direct = ds.rollout_point(&plain, &start, k as f64 * 0.25);
+                assert_eq!(q.time, k as f64 * 0.25);
+                assert_eq!(q.state, direct.state);
+                assert_eq!(q.velocity, direct.velocity);
+                assert_eq!(q.data, direct.data);
+                seen += 1;
+                std::ops::ControlFlow::Continue(())
+            });
+            assert_eq!(seen, 12);
+        }
+    }
+    // The same bounds to the rounding of psi(phi_tau x) (the window at the state recomputes the
+    // latent point from it), the same sensitivity to rounding.
+    assert!(worst_window < 1e-9, "window {worst_window:e}");
+    assert!(
+        worst_sensitivity < 1e-12,
+        "sensitivity {worst_sensitivity:e}"
+    );
+}
+
+fn unused_point(x: &Vector6<f64>) -> ds_models::RolloutPoint<6> {
+    ds_models::RolloutPoint {
+        time: 0.0,
+        state: *x,
+        velocity: Vector6::zeros(),
+        data: [0.0; ds_models::ROLLOUT_DATA],
+    }
+}

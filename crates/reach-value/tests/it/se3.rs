@@ -335,3 +335,83 @@ fn trained_pouring_weights_give_a_sound_and_usable_value() {
         "{false_unsafe} of {safe_ref} safe states called unsafe"
     );
 }
+
+/// The LieFlow DS through the `Flow` trait's default rollout methods only (each probe a full
+/// flow from the interval's start, the velocity and window from the state, the sensitivity from
+/// psi(x) again): the path the closed form and the softmin took before the LieFlow's rollout API
+/// (psi(x) once per evaluation, one inverse pass per probe, the window from the probe's slopes,
+/// J_psi(x) once per softmin evaluation).
+struct Plain<'a>(&'a LieFlowDs);
+
+impl DynamicalSystem<6> for Plain<'_> {
+    fn velocity(&self, x: &Vector6<f64>) -> Vector6<f64> {
+        self.0.velocity(x)
+    }
+    fn jacobian(&self, x: &Vector6<f64>) -> nalgebra::Matrix6<f64> {
+        self.0.jacobian(x)
+    }
+    fn attractor(&self) -> &Vector6<f64> {
+        self.0.attractor()
+    }
+    fn certificate(&self) -> &ds_models::StabilityCertificate<6> {
+        self.0.certificate()
+    }
+}
+
+impl Flow<6> for Plain<'_> {
+    fn flow(&self, x: &Vector6<f64>, tau: f64) -> Vector6<f64> {
+        Flow::flow(self.0, x, tau)
+    }
+    fn sensitivity(&self, x: &Vector6<f64>, tau: f64) -> nalgebra::Matrix6<f64> {
+        self.0.sensitivity(x, tau)
+    }
+    fn window(&self, y: &Vector6<f64>, width: f64) -> ds_models::FlowWindow {
+        self.0.window(y, width)
+    }
+    fn time_scale(&self) -> f64 {
+        self.0.time_scale()
+    }
+    fn sample_flow(
+        &self,
+        x: &Vector6<f64>,
+        step: f64,
+        count: usize,
+        visit: &mut dyn FnMut(usize, &Vector6<f64>) -> std::ops::ControlFlow<()>,
+    ) {
+        self.0.sample_flow(x, step, count, visit)
+    }
+}
+
+/// The shared per-evaluation work (the rollout API) changes V and grad V only by rounding: on
+/// 1,000 random chart states the exact V, its gradient and the minimiser's kind agree with the
+/// trait's default path, and so do the softmin's.
+#[test]
+fn rollout_api_gives_the_values_of_the_default_path() {
+    let (ds, h) = scene(7, 6, 10);
+    let fast = ClosedFormValue::new(&ds, &h, ClosedFormSettings::default()).unwrap();
+    let plain = ClosedFormValue::new(Plain(&ds), &h, ClosedFormSettings::default()).unwrap();
+    let soft = SoftminValue::new(&ds, &h, SoftminSettings::default()).unwrap();
+    let soft_plain = SoftminValue::new(Plain(&ds), &h, SoftminSettings::default()).unwrap();
+    let mut rng = SmallRng::seed_from_u64(8);
+    let (mut worst_v, mut worst_g, mut worst_soft) = (0.0f64, 0.0f64, 0.0f64);
+    for k in 0..1_000 {
+        let x = random_state(&mut rng);
+        let (a, b) = (fast.evaluate(&x).unwrap(), plain.evaluate(&x).unwrap());
+        assert_eq!(a.minimiser.kind, b.minimiser.kind, "at {x:?}");
+        assert_eq!(a.horizon, b.horizon);
+        worst_v = worst_v.max((a.value - b.value).abs());
+        worst_g = worst_g.max((a.gradient - b.gradient).norm() / (1.0 + b.gradient.norm()));
+        if k % 10 == 0 {
+            let (a, b) = (soft.evaluate(&x).unwrap(), soft_plain.evaluate(&x).unwrap());
+            worst_soft = worst_soft
+                .max((a.value - b.value).abs())
+                .max((a.gradient - b.gradient).norm() / (1.0 + b.gradient.norm()));
+        }
+    }
+    eprintln!(
+        "rollout API vs default path: V {worst_v:e}, grad V {worst_g:e}, softmin {worst_soft:e}"
+    );
+    assert!(worst_v < 1e-12, "V differs by {worst_v:e}");
+    assert!(worst_g < 1e-12, "grad V differs by {worst_g:e}");
+    assert!(worst_soft < 1e-12, "softmin differs by {worst_soft:e}");
+}
