@@ -98,9 +98,11 @@ pub struct FlowWindow {
     pub acceleration: f64,
 }
 
-/// The most entries of a flow's own data at a rollout point ([`RolloutPoint::data`]): one per
-/// LieFlow coupling layer ([`lieflow::MAX_LIE_LAYERS`]).
-pub const ROLLOUT_DATA: usize = lieflow::MAX_LIE_LAYERS;
+/// The entries of a flow's own data at a rollout point ([`RolloutPoint::data`]): one per LieFlow
+/// coupling layer for the first eight (the depth of the trained LieFlow weights; deeper layers
+/// use their global slope bound). Few, so that a point copies in a few moves: the minimum search
+/// keeps one per probe, also for flows that have no data.
+pub const ROLLOUT_DATA: usize = 8;
 
 /// What a flow computes once per rollout from its initial state x ([`Flow::rollout_origin`]),
 /// so that every later point costs less: x itself by default; for the LieFlow DS the latent
@@ -138,9 +140,11 @@ pub struct RolloutPoint<const N: usize> {
     pub state: SVector<f64, N>,
     /// f(phi_tau(x)), the path's derivative d/dtau phi_tau(x).
     pub velocity: SVector<f64, N>,
-    /// Flow-specific numbers computed with the state (the LieFlow DS: ||T_k'(b_k)||_F of each
-    /// coupling layer at this point); zero by default.
-    pub data: [f64; ROLLOUT_DATA],
+    /// Flow-specific numbers computed with the state, in single precision so that a point stays
+    /// small to copy (each flow rounds them the way its bounds need: the LieFlow DS keeps
+    /// ||T_k'(b_k)||_F of its first [`ROLLOUT_DATA`] coupling layers at this point, rounded
+    /// up); zero by default.
+    pub data: [f32; ROLLOUT_DATA],
 }
 
 /// A DS whose flow phi_tau(x) is known in closed form (paper, Sec. "Analytical DS").

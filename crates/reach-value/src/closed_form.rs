@@ -207,7 +207,7 @@ impl<D, S> ClosedFormValue<D, S> {
 /// on the relative path z(tau) = phi_tau(x) - v tau of the obstacle's motion (z = phi_tau(x) for
 /// a static obstacle; docs/math.md, "Moving obstacles"). States come from the flow's rollout API
 /// (`Flow::rollout_point`): what the flow computes once per rollout (the LieFlow DS: psi(x)) is
-/// in `origin`, and each probe keeps the velocity and window data of its point.
+/// in `origin`, and each probe keeps its point (`Probe::extra`: velocity and window data).
 struct FlowPath<'a, D, S, M, const N: usize> {
     ds: &'a D,
     safety: &'a S,
@@ -219,24 +219,6 @@ struct FlowPath<'a, D, S, M, const N: usize> {
     /// faster than the angle from tau = 0).
     base: RolloutPoint<N>,
     motion: M,
-}
-
-/// What a probe of a [`FlowPath`] keeps of its rollout point besides the state.
-#[derive(Clone, Copy, Debug)]
-struct PointExtra<const N: usize> {
-    velocity: SVector<f64, N>,
-    data: [f64; ROLLOUT_DATA],
-}
-
-/// The rollout point a probe was made at.
-#[inline]
-fn point_of<const N: usize>(p: &Probe<N, PointExtra<N>>) -> RolloutPoint<N> {
-    RolloutPoint {
-        time: p.t,
-        state: p.y,
-        velocity: p.extra.velocity,
-        data: p.extra.data,
-    }
 }
 
 /// The rollout point of the initial state, for a flow's `rollout_point` (the flow's defaults
@@ -259,7 +241,8 @@ impl<D: Flow<N>, S: SafetyFunction<N>, M: Motion<N>, const N: usize> FlowPath<'_
     }
 
     /// The probe at a rollout point, labelled with time t.
-    fn probe_at(&self, t: f64, p: &RolloutPoint<N>) -> Result<Probe<N, PointExtra<N>>, Error> {
+    #[inline]
+    fn probe_at(&self, t: f64, p: &RolloutPoint<N>) -> Result<Probe<N, RolloutPoint<N>>, Error> {
         let s = self.safety.evaluate(&self.motion.relative(&p.state, t));
         let f = self.motion.relative_velocity(&p.velocity);
         let d = s.gradient.dot(&f);
@@ -272,18 +255,15 @@ impl<D: Flow<N>, S: SafetyFunction<N>, M: Motion<N>, const N: usize> FlowPath<'_
             d,
             y: p.state,
             minimiser: false,
-            extra: PointExtra {
-                velocity: p.velocity,
-                data: p.data,
-            },
+            extra: RolloutPoint { time: t, ..*p },
         })
     }
 
-    fn offer(&mut self, p: &Probe<N, PointExtra<N>>, kind: MinimiserKind) -> Result<(), Error> {
+    fn offer(&mut self, p: &Probe<N, RolloutPoint<N>>, kind: MinimiserKind) -> Result<(), Error> {
         let sensitivity = if p.t == 0.0 {
             SMatrix::identity()
         } else {
-            self.ds.rollout_sensitivity(&self.origin, &point_of(p))
+            self.ds.rollout_sensitivity(&self.origin, &p.extra)
         };
         let s = self.safety.evaluate(&self.motion.relative(&p.y, p.t));
         let f = self.motion.relative_velocity(&p.extra.velocity);
@@ -331,9 +311,10 @@ pub(crate) fn non_finite<const N: usize>(
 impl<D: Flow<N>, S: SafetyFunction<N>, M: Motion<N>, const N: usize> Path<N>
     for FlowPath<'_, D, S, M, N>
 {
-    type Extra = PointExtra<N>;
+    type Extra = RolloutPoint<N>;
 
-    fn probe(&mut self, t: f64) -> Result<Probe<N, PointExtra<N>>, Error> {
+    #[inline]
+    fn probe(&mut self, t: f64) -> Result<Probe<N, RolloutPoint<N>>, Error> {
         let p = self.point(t);
         self.probe_at(t, &p)
     }
@@ -342,9 +323,9 @@ impl<D: Flow<N>, S: SafetyFunction<N>, M: Motion<N>, const N: usize> Path<N>
     /// z = phi_s in it, h(z) >= h(y) + g . (z - y) - c/2 ||z - y||^2 and
     /// ||z - y - f(y)(s - t)|| <= A (s - t)^2 / 2 give the bend G A + c F^2. On the relative
     /// path the ball is centred on z(a) with radius R + |v| (b - a), F is F + |v| and A unchanged.
-    fn bend(&self, a: &Probe<N, PointExtra<N>>, b: &Probe<N, PointExtra<N>>) -> (f64, f64) {
+    fn bend(&self, a: &Probe<N, RolloutPoint<N>>, b: &Probe<N, RolloutPoint<N>>) -> (f64, f64) {
         let width = b.t - a.t;
-        let window = self.ds.rollout_window(&self.origin, &point_of(a), width);
+        let window = self.ds.rollout_window(&self.origin, &a.extra, width);
         let radius = self.motion.widen(window.radius, width);
         let speed = self.motion.faster(window.speed);
         let centre = self.motion.relative(&a.y, a.t);
@@ -355,7 +336,7 @@ impl<D: Flow<N>, S: SafetyFunction<N>, M: Motion<N>, const N: usize> Path<N>
         (bend, radius)
     }
 
-    fn ball_bound(&self, a: &Probe<N, PointExtra<N>>, radius: f64) -> f64 {
+    fn ball_bound(&self, a: &Probe<N, RolloutPoint<N>>, radius: f64) -> f64 {
         self.safety
             .lower_bound_on_ball(&self.motion.relative(&a.y, a.t), radius)
     }
@@ -364,9 +345,9 @@ impl<D: Flow<N>, S: SafetyFunction<N>, M: Motion<N>, const N: usize> Path<N>
     /// computed again.
     fn locate(
         &mut self,
-        a: &Probe<N, PointExtra<N>>,
-        b: &Probe<N, PointExtra<N>>,
-    ) -> Result<Probe<N, PointExtra<N>>, Error> {
+        a: &Probe<N, RolloutPoint<N>>,
+        b: &Probe<N, RolloutPoint<N>>,
+    ) -> Result<Probe<N, RolloutPoint<N>>, Error> {
         let (safety, motion) = (self.safety, self.motion);
         let mut last = None;
         let t = bracketed_root(
@@ -404,10 +385,7 @@ impl<D: Flow<N>, S: SafetyFunction<N>, M: Motion<N>, const N: usize> Path<N>
             d,
             y: p.state,
             minimiser: true,
-            extra: PointExtra {
-                velocity: p.velocity,
-                data: p.data,
-            },
+            extra: p,
         })
     }
 }
@@ -537,7 +515,7 @@ impl<D, S> ClosedFormValue<D, S> {
                     }
                 };
                 search.attained(probe.g);
-                path.base = point_of(&previous);
+                path.base = previous.extra;
                 if let Err(e) = certify(&mut path, &mut search, previous, probe) {
                     fault = Some(e);
                     return ControlFlow::Break(());

@@ -118,6 +118,18 @@ impl LieBijection {
     }
 }
 
+/// The least f32 at or above v (+infinity above the f32 range, NaN stays NaN): a slope kept in a
+/// rollout point's single-precision data stays an upper bound.
+#[inline]
+fn round_up_to_f32(v: f64) -> f32 {
+    let r = v as f32;
+    if f64::from(r) < v {
+        r.next_up()
+    } else {
+        r
+    }
+}
+
 impl LieFlowDs {
     /// The window bounds from the latent start u0 = psi(y), with the slopes of the inverse
     /// pass from u0 (docs/math.md, "LieFlow flow and window bounds").
@@ -177,7 +189,9 @@ impl LieFlowDs {
         let mut columns = [std::array::from_fn(|k| -self.rate * u[k])];
         let (state, slopes) = self.bijection.inverse_pass(u, &mut columns);
         let mut data = [0.0; ROLLOUT_DATA];
-        data[..MAX_LIE_LAYERS].copy_from_slice(&slopes);
+        for (d, &s) in data.iter_mut().zip(&slopes) {
+            *d = round_up_to_f32(s);
+        }
         RolloutPoint {
             time: tau,
             state: if tau == 0.0 { origin.state } else { state },
@@ -260,8 +274,14 @@ impl Flow<6> for LieFlowDs {
         point: &RolloutPoint<6>,
         width: f64,
     ) -> FlowWindow {
+        // Layers past the point's data: their global slope bound G_k >= ||T_k'(b)||_F.
         let mut slopes = [0.0; MAX_LIE_LAYERS];
-        slopes.copy_from_slice(&point.data[..MAX_LIE_LAYERS]);
+        for (k, (s, layer)) in slopes.iter_mut().zip(&self.bijection.layers).enumerate() {
+            *s = match point.data.get(k) {
+                Some(&d) => f64::from(d),
+                None => layer.slope_bound,
+            };
+        }
         self.window_of_latent(&self.latent_at(origin, point.time), &slopes, width)
     }
 

@@ -149,13 +149,22 @@ fn flow_composes_and_samples_agree() {
 /// the plain flow: the state and velocity of every point agree with `flow` and `velocity` there,
 /// its window bounds with `window` at its state (and hold on sampled windows of the path from
 /// it), its sensitivity (with and without the origin's J_psi) with `sensitivity`; the sampled
-/// rollout gives the same points.
+/// rollout gives the same points. Also for a bijection deeper than a point's data (12 layers:
+/// the last four use their global slope bound, so its windows are looser but still bounds).
 #[test]
 fn rollout_points_agree_with_the_plain_flow() {
     let mut rng = SmallRng::seed_from_u64(25);
     let (mut worst_window, mut worst_sensitivity) = (0.0f64, 0.0f64);
-    for seed in 0..4 {
-        let ds = LieFlowDs::new(random_parameters(500 + seed)).unwrap();
+    let mut deep = random_parameters(510);
+    deep.layers.extend(random_parameters(511).layers);
+    assert!(deep.layers.len() > ds_models::ROLLOUT_DATA);
+    for seed in 0..5 {
+        let ds = LieFlowDs::new(if seed == 4 {
+            deep.clone()
+        } else {
+            random_parameters(500 + seed)
+        })
+        .unwrap();
         for _ in 0..40 {
             let x = state(&mut rng);
             let plain = ds.rollout_origin(&x, false);
@@ -180,7 +189,12 @@ fn rollout_points_agree_with_the_plain_flow() {
                 (w.speed, reference.speed),
                 (w.acceleration, reference.acceleration),
             ] {
-                worst_window = worst_window.max((a - b).abs() / b.abs().max(1e-300));
+                if seed == 4 {
+                    // Looser past the data, never tighter.
+                    assert!(a >= b * (1.0 - 1e-9), "{a} < {b}");
+                } else {
+                    worst_window = worst_window.max((a - b).abs() / b.abs().max(1e-300));
+                }
             }
             for k in 0..=100 {
                 let s = width * k as f64 / 100.0;
@@ -209,8 +223,9 @@ fn rollout_points_agree_with_the_plain_flow() {
         }
     }
     // The same bounds to the rounding of psi(phi_tau x) (the window at the state recomputes the
-    // latent point from it), the same sensitivity to rounding.
-    assert!(worst_window < 1e-9, "window {worst_window:e}");
+    // latent point from it) and of the slopes to single precision (rounded up: a relative 6e-8
+    // at most), the same sensitivity to rounding.
+    assert!(worst_window < 1e-6, "window {worst_window:e}");
     assert!(
         worst_sensitivity < 1e-12,
         "sensitivity {worst_sensitivity:e}"

@@ -384,7 +384,7 @@ impl Flow<6> for Plain<'_> {
 
 /// The shared per-evaluation work (the rollout API) changes V and grad V only by rounding: on
 /// 1,000 random chart states the exact V, its gradient and the minimiser's kind agree with the
-/// trait's default path, and so do the softmin's.
+/// trait's default path, and so do the softmin's term and gradient.
 #[test]
 fn rollout_api_gives_the_values_of_the_default_path() {
     let (ds, h) = scene(7, 6, 10);
@@ -402,10 +402,23 @@ fn rollout_api_gives_the_values_of_the_default_path() {
         worst_v = worst_v.max((a.value - b.value).abs());
         worst_g = worst_g.max((a.gradient - b.gradient).norm() / (1.0 + b.gradient.norm()));
         if k % 10 == 0 {
+            // The softmin term and its gradient to rounding; V = softmin - gap, whose gap comes
+            // from the window radius, which the LieFlow rounds up from single-precision slopes
+            // (a relative 6e-8 at most), so V may only be lower, and by little.
             let (a, b) = (soft.evaluate(&x).unwrap(), soft_plain.evaluate(&x).unwrap());
+            let (ba, bb) = (soft.bracket(&x).unwrap(), soft_plain.bracket(&x).unwrap());
             worst_soft = worst_soft
-                .max((a.value - b.value).abs())
+                .max((ba.softmin - bb.softmin).abs())
+                .max((ba.sampled - bb.sampled).abs())
                 .max((a.gradient - b.gradient).norm() / (1.0 + b.gradient.norm()));
+            assert!(
+                ba.gap >= bb.gap * (1.0 - 1e-12) - 1e-15,
+                "{} < {}",
+                ba.gap,
+                bb.gap
+            );
+            assert!((ba.gap - bb.gap).abs() <= 1e-6 * bb.gap + 1e-15);
+            assert!(a.value <= b.value + 1e-15 && b.value - a.value <= 1e-6 * bb.gap + 1e-15);
         }
     }
     eprintln!(
