@@ -255,6 +255,25 @@ pub trait Flow<const N: usize>: DynamicalSystem<N> {
             )
         })
     }
+    /// V_L at the rollout point of time `tau` whose state is `state` (the certificate's
+    /// Lyapunov function, as [`StabilityCertificate::lyapunov`] gives it there). The default
+    /// evaluates it at the state; the LieFlow DS reads it off the latent point,
+    /// ||e^{-alpha tau} psi(x)||^2.
+    fn rollout_lyapunov(
+        &self,
+        origin: &RolloutOrigin<N>,
+        tau: f64,
+        state: &SVector<f64, N>,
+    ) -> f64 {
+        let _ = (origin, tau);
+        self.certificate().lyapunov(state)
+    }
+    /// The radius of a ball around the point's state that holds the whole rest of the rollout
+    /// from it (every s >= 0), or +infinity where the flow has no such bound (the default).
+    fn rollout_future_radius(&self, origin: &RolloutOrigin<N>, point: &RolloutPoint<N>) -> f64 {
+        let _ = (origin, point);
+        f64::INFINITY
+    }
 }
 
 impl<const N: usize, T: DynamicalSystem<N> + ?Sized> DynamicalSystem<N> for &T {
@@ -375,6 +394,17 @@ impl<const N: usize, T: Flow<N> + ?Sized> Flow<N> for &T {
     ) {
         (**self).sample_rollout(origin, step, count, visit)
     }
+    fn rollout_lyapunov(
+        &self,
+        origin: &RolloutOrigin<N>,
+        tau: f64,
+        state: &SVector<f64, N>,
+    ) -> f64 {
+        (**self).rollout_lyapunov(origin, tau, state)
+    }
+    fn rollout_future_radius(&self, origin: &RolloutOrigin<N>, point: &RolloutPoint<N>) -> f64 {
+        (**self).rollout_future_radius(origin, point)
+    }
 }
 
 impl<const N: usize, T: Flow<N> + ?Sized> Flow<N> for Box<T> {
@@ -441,6 +471,17 @@ impl<const N: usize, T: Flow<N> + ?Sized> Flow<N> for Box<T> {
     ) {
         (**self).sample_rollout(origin, step, count, visit)
     }
+    fn rollout_lyapunov(
+        &self,
+        origin: &RolloutOrigin<N>,
+        tau: f64,
+        state: &SVector<f64, N>,
+    ) -> f64 {
+        (**self).rollout_lyapunov(origin, tau, state)
+    }
+    fn rollout_future_radius(&self, origin: &RolloutOrigin<N>, point: &RolloutPoint<N>) -> f64 {
+        (**self).rollout_future_radius(origin, point)
+    }
 }
 
 impl<const N: usize, T: Flow<N> + ?Sized> Flow<N> for std::sync::Arc<T> {
@@ -506,6 +547,17 @@ impl<const N: usize, T: Flow<N> + ?Sized> Flow<N> for std::sync::Arc<T> {
         visit: &mut dyn FnMut(usize, &RolloutPoint<N>) -> ControlFlow<()>,
     ) {
         (**self).sample_rollout(origin, step, count, visit)
+    }
+    fn rollout_lyapunov(
+        &self,
+        origin: &RolloutOrigin<N>,
+        tau: f64,
+        state: &SVector<f64, N>,
+    ) -> f64 {
+        (**self).rollout_lyapunov(origin, tau, state)
+    }
+    fn rollout_future_radius(&self, origin: &RolloutOrigin<N>, point: &RolloutPoint<N>) -> f64 {
+        (**self).rollout_future_radius(origin, point)
     }
 }
 

@@ -470,9 +470,11 @@ impl<D, S> ClosedFormValue<D, S> {
             let dt = t_end / n as f64;
             // With the h_eta cap the scan stops early, exactly (as the rollout does): from a
             // state y the rollout stays in {V_L <= V_L(y)}, inside the ball of radius
-            // sqrt(V_L(y) / c1) around x*, where h >= lower_bound_on_ball(x*, r); once that is at
-            // least the cap, or above the best value attained by more than the tie tolerance,
-            // nothing later matters (docs/math.md, "The h_eta cap"). Checked every few points.
+            // sqrt(V_L(y) / c1) around x*, where h >= lower_bound_on_ball(x*, r); where the flow
+            // bounds the rest of the rollout by a ball around y (`Flow::rollout_future_radius`),
+            // h's bound over that ball is a second floor. Once the larger is at least the cap, or
+            // above the best value attained by more than the tie tolerance, nothing later
+            // matters (docs/math.md, "The h_eta cap"). Checked every few points.
             let certificate = self.ds.certificate();
             let eta = settings.horizon.eta;
             let cap = self.cap;
@@ -480,20 +482,34 @@ impl<D, S> ClosedFormValue<D, S> {
             // obstacles"); a moving one is refused the cap.
             let stop_early = M::STATIC && settings.cap == HorizonCap::EtaBall;
             let tie = settings.tie_tolerance;
-            let beyond = |y: &SVector<f64, N>, best: f64| {
-                let r = (certificate.lyapunov(y).max(0.0) / certificate.c1()).sqrt();
-                let floor = if r <= eta {
-                    cap
-                } else {
-                    self.safety.lower_bound_on_ball(self.ds.attractor(), r)
+            let origin = path.origin;
+            let beyond =
+                |tau: f64, y: &SVector<f64, N>, point: Option<&RolloutPoint<N>>, best: f64| {
+                    let level = self.ds.rollout_lyapunov(&origin, tau, y);
+                    let r = (level.max(0.0) / certificate.c1()).sqrt();
+                    let mut floor = if r <= eta {
+                        cap
+                    } else {
+                        self.safety.lower_bound_on_ball(self.ds.attractor(), r)
+                    };
+                    if let Some(p) = point {
+                        let future = self.ds.rollout_future_radius(&origin, p);
+                        if future.is_finite() {
+                            // NaN (an unusable bound) never raises the floor.
+                            let near = self.safety.lower_bound_on_ball(y, future);
+                            if near > floor {
+                                floor = near;
+                            }
+                        }
+                    }
+                    floor >= cap || floor > best + tie
                 };
-                floor >= cap || floor > best + tie
-            };
             // Pass 1: the smallest h on the grid, an attained value, so that pass 2 certifies
             // against (and skips brackets far above) a level close to V from the start.
             self.ds.sample_flow(x, dt, n + 1, &mut |k, y| {
                 search.attained(self.safety.value(&motion.relative(y, k as f64 * dt)));
-                if stop_early && k % STOP_CHECK == 0 && beyond(y, search.best) {
+                if stop_early && k % STOP_CHECK == 0 && beyond(k as f64 * dt, y, None, search.best)
+                {
                     return ControlFlow::Break(());
                 }
                 ControlFlow::Continue(())
@@ -501,7 +517,6 @@ impl<D, S> ClosedFormValue<D, S> {
             let mut previous = start;
             let mut fault = None;
             let mut stopped = false;
-            let origin = path.origin;
             self.ds.sample_rollout(&origin, dt, n + 1, &mut |k, point| {
                 if k == 0 {
                     return ControlFlow::Continue(());
@@ -521,7 +536,10 @@ impl<D, S> ClosedFormValue<D, S> {
                     return ControlFlow::Break(());
                 }
                 previous = probe;
-                if stop_early && k % STOP_CHECK == 0 && beyond(&point.state, search.best) {
+                if stop_early
+                    && k % STOP_CHECK == 0
+                    && beyond(point.time, &point.state, Some(point), search.best)
+                {
                     stopped = true;
                     return ControlFlow::Break(());
                 }

@@ -297,6 +297,20 @@ impl Flow<6> for LieFlowDs {
         }
     }
 
+    /// ||e^{-alpha tau} psi(x)||^2 = V_L(phi_tau x), from the origin's latent point (no pass).
+    fn rollout_lyapunov(&self, origin: &RolloutOrigin<6>, tau: f64, state: &Vector6<f64>) -> f64 {
+        let _ = state;
+        self.latent_at(origin, tau).norm_squared()
+    }
+
+    /// The window's radius over an unbounded width: the latent path from u = psi(y) is the
+    /// segment (0, u], inside B(u, ||u||), so psi^-1 keeps it within L ||u|| of y with L the
+    /// bound of ||D psi^-1|| on that ball (docs/math.md, "SE(3) LieFlow: flow, sensitivity and
+    /// window bounds").
+    fn rollout_future_radius(&self, origin: &RolloutOrigin<6>, point: &RolloutPoint<6>) -> f64 {
+        self.rollout_window(origin, point, f64::INFINITY).radius
+    }
+
     /// psi(x) once (the origin), then one inverse pass per sample.
     fn sample_rollout(
         &self,
