@@ -98,16 +98,15 @@ pub struct FlowWindow {
     pub acceleration: f64,
 }
 
-/// The entries of a flow's own data at a rollout point ([`RolloutPoint::data`]): one per LieFlow
+/// The entries of a flow's own data at a rollout point ([`RolloutPoint::data`]): two per LieFlow
 /// coupling layer for the first eight (the depth of the trained LieFlow weights; deeper layers
-/// use their global slope bound). Few, so that a point copies in a few moves: the minimum search
+/// use their global bounds). Few, so that a point copies in a few moves: the minimum search
 /// keeps one per probe, also for flows that have no data.
-pub const ROLLOUT_DATA: usize = 8;
+pub const ROLLOUT_DATA: usize = 16;
 
 /// What a flow computes once per rollout from its initial state x ([`Flow::rollout_origin`]),
 /// so that every later point costs less: x itself by default; for the LieFlow DS the latent
-/// point psi(x), whose flow is e^{-alpha tau} psi(x) (docs/math.md, "SE(3) LieFlow: flow,
-/// sensitivity and window bounds").
+/// point psi(x), whose flow is e^{-alpha tau} psi(x) (docs/math.md, "LieFlow flow and window bounds").
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct RolloutOrigin<const N: usize> {
     /// x, the initial state.
@@ -142,8 +141,8 @@ pub struct RolloutPoint<const N: usize> {
     pub velocity: SVector<f64, N>,
     /// Flow-specific numbers computed with the state, in single precision so that a point stays
     /// small to copy (each flow rounds them the way its bounds need: the LieFlow DS keeps
-    /// ||T_k'(b_k)||_F of its first [`ROLLOUT_DATA`] coupling layers at this point, rounded
-    /// up); zero by default.
+    /// ||T_k'(b_k)||_F and the curvature norm ||A_k(b_k)||_F of its first eight coupling layers
+    /// at this point, rounded up); zero by default.
     pub data: [f32; ROLLOUT_DATA],
 }
 

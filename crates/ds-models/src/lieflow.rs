@@ -78,6 +78,11 @@ struct Layer {
     slope_bound: f64,
     /// K = sum ||w_j|| ||omega_j||^2, the Lipschitz constant of T' (and the bound of ||D^2 t||).
     bend_bound: f64,
+    /// The entries (xx, yy, zz, xy, xz, yz) of omega_j omega_j^T, per feature.
+    outer: Vec<[f64; 6]>,
+    /// J = sum ||w_j|| ||omega_j||^3, the Lipschitz constant of b -> sum_j w_j cos(omega_j . b +
+    /// beta_j) omega_j omega_j^T in the tensor Frobenius norm.
+    twist_bound: f64,
 }
 
 impl Layer {
@@ -276,6 +281,25 @@ impl LieBijection {
                 .map(|(w, om)| norm3(w) * (om[0] * om[0] + om[1] * om[1] + om[2] * om[2]))
                 .sum::<f64>();
             finite("coupling bend bound", bend_bound)?;
+            let twist_bound = weights
+                .iter()
+                .zip(&frequencies)
+                .map(|(w, om)| norm3(w) * norm3(om).powi(3))
+                .sum::<f64>();
+            finite("coupling twist bound", twist_bound)?;
+            let outer = frequencies
+                .iter()
+                .map(|o| {
+                    [
+                        o[0] * o[0],
+                        o[1] * o[1],
+                        o[2] * o[2],
+                        o[0] * o[1],
+                        o[0] * o[2],
+                        o[1] * o[2],
+                    ]
+                })
+                .collect();
             layers.push(Layer {
                 mixing,
                 frequencies,
@@ -284,6 +308,8 @@ impl LieBijection {
                 linear,
                 slope_bound,
                 bend_bound,
+                outer,
+                twist_bound,
             });
         }
         let chain_bound: f64 = layers

@@ -10,6 +10,10 @@ use std::ops::ControlFlow;
 /// The flow's time scale in units of 1 / alpha ([`Flow::time_scale`]).
 const TIME_SCALE_FRACTION: f64 = 0.125;
 
+/// The layers whose local norms a rollout point keeps: its data holds their slopes, then their
+/// curvatures.
+const LOCAL_LAYERS: usize = ROLLOUT_DATA / 2;
+
 /// Relative slack on every window bound, for the rounding of psi(y) and of the bounds.
 const ROUNDING: f64 = 1e-9;
 
@@ -21,32 +25,41 @@ impl LieBijection {
     /// first: on a ball of radius r around w_c,
     /// ||T_k'(b)|| <= g = min(||T_k'(b_c)||_F + K_k r, G_k) with K_k = sum_j ||w_j|| ||omega_j||^2
     /// (the Lipschitz constant of T_k'), so h_k is L_k = (1 + 3 tol) (g + sqrt(g^2 + 4)) / 2
-    /// Lipschitz there and maps the ball into B(h_k(w_c), L_k r); ||D^2 h_k|| <= (1 + 3 tol) K_k,
-    /// and a composition h o g has ||D^2(h o g)|| <= M_h L_g^2 + L_h M_g. Both are multiplied by
-    /// max S and rounded up by a relative 1e-9. NaN for a non-finite centre.
+    /// Lipschitz there and maps the ball into B(h_k(w_c), L_k r); ||D^2 h_k|| <= (1 + 3 tol) c
+    /// with c = min(||A_k(b_c)||_F + J_k r, K_k), A_k(b) = sum_j w_j cos(omega_j . b + beta_j)
+    /// omega_j omega_j^T (a 3 x 3 x 3 tensor, D^2 t_k(b)[v, v] = -A_k(b)[v, v]) and
+    /// J_k = sum_j ||w_j|| ||omega_j||^3 its Lipschitz constant; a composition h o g has
+    /// ||D^2(h o g)|| <= M_h L_g^2 + L_h M_g. Both are multiplied by max S and rounded up by a
+    /// relative 1e-9. NaN for a non-finite centre.
     pub fn inverse_bounds_on_ball(&self, centre: &Vector6<f64>, radius: f64) -> (f64, f64) {
         let mut columns = [];
-        let (_, slopes) = self.inverse_pass(centre, &mut columns);
-        self.inverse_bounds_from_slopes(centre, &slopes, radius)
+        let (_, local) = self.inverse_pass(centre, &mut columns);
+        self.inverse_bounds_from_local(centre, &local, radius)
     }
 
-    /// [`LieBijection::inverse_bounds_on_ball`] from the slopes ||T_k'(b_k)||_F (indexed by
-    /// layer) at the conditioner inputs of the inverse pass from `centre`, as
+    /// [`LieBijection::inverse_bounds_on_ball`] from the local norms ([`LayerNorms`], indexed
+    /// by layer) at the conditioner inputs of the inverse pass from `centre`, as
     /// [`LieBijection::inverse_pass`] returns them: no pass of its own.
-    pub(super) fn inverse_bounds_from_slopes(
+    pub(super) fn inverse_bounds_from_local(
         &self,
         centre: &Vector6<f64>,
-        slopes: &[f64; MAX_LIE_LAYERS],
+        local: &LayerNorms,
         radius: f64,
     ) -> (f64, f64) {
         let q = 1.0 + 3.0 * ORTHOGONALITY_TOLERANCE;
         // Rounding of the pushed centres, as an absolute widening of the ball.
         let mut r = radius.max(0.0) + 1e-12 * (1.0 + centre.norm());
         let (mut l, mut m) = (1.0f64, 0.0f64);
-        for (layer, &frobenius) in self.layers.iter().zip(slopes).rev() {
-            let g = (frobenius + layer.bend_bound * r).min(layer.slope_bound);
+        for ((layer, &slope), &curvature) in self
+            .layers
+            .iter()
+            .zip(&local.slopes)
+            .zip(&local.curvatures)
+            .rev()
+        {
+            let g = (slope + layer.bend_bound * r).min(layer.slope_bound);
             let lh = q * shear_norm(g);
-            let mh = q * layer.bend_bound;
+            let mh = q * (curvature + layer.twist_bound * r).min(layer.bend_bound);
             m = mh * l * l + lh * m;
             l *= lh;
             r *= lh;
@@ -60,16 +73,25 @@ impl LieBijection {
     /// replaced by its pull-back S J_Phi^-1 v there (J_psi(psi^-1(u))^-1 v), and
     /// ||T_k'(b_k)||_F of every layer k at its conditioner input b_k (indexed by layer). Each
     /// layer evaluates one sin_cos per feature and T_k'(b_k) once, for the shift, the slope and
-    /// every column (docs/math.md, "SE(3) LieFlow: flow, sensitivity and window bounds").
+    /// every column (docs/math.md, "LieFlow flow and window bounds").
     #[inline]
     pub(super) fn inverse_pass<const C: usize>(
         &self,
         u: &Vector6<f64>,
         columns: &mut [[f64; 6]; C],
-    ) -> (Vector6<f64>, [f64; MAX_LIE_LAYERS]) {
-        let mut slopes = [0.0; MAX_LIE_LAYERS];
+    ) -> (Vector6<f64>, LayerNorms) {
+        let mut local = LayerNorms {
+            slopes: [0.0; MAX_LIE_LAYERS],
+            curvatures: [0.0; MAX_LIE_LAYERS],
+        };
         let mut z: [f64; 6] = std::array::from_fn(|k| u[k] + self.offset[k]);
-        for (layer, slope) in self.layers.iter().zip(slopes.iter_mut()).rev() {
+        for ((layer, slope), curvature) in self
+            .layers
+            .iter()
+            .zip(local.slopes.iter_mut())
+            .zip(local.curvatures.iter_mut())
+            .rev()
+        {
             let b = [z[3], z[4], z[5]];
             let mut t = [0.0; 3];
             for (r, tr) in t.iter_mut().enumerate() {
@@ -77,11 +99,13 @@ impl LieBijection {
                 *tr = b[0] * c[0] + b[1] * c[1] + b[2] * c[2];
             }
             let mut tp = layer.linear;
-            for ((om, &be), w) in layer
+            let mut tensor = [[0.0; 6]; 3];
+            for (((om, &be), w), outer) in layer
                 .frequencies
                 .iter()
                 .zip(&layer.phases)
                 .zip(&layer.weights)
+                .zip(&layer.outer)
             {
                 let arg = b[0] * om[0] + b[1] * om[1] + b[2] * om[2] + be;
                 let (sin, cos) = arg.sin_cos();
@@ -91,9 +115,24 @@ impl LieBijection {
                     for (entry, oc) in tp[r].iter_mut().zip(om) {
                         *entry -= ws * oc;
                     }
+                    let wc = w[r] * cos;
+                    for (entry, o) in tensor[r].iter_mut().zip(outer) {
+                        *entry += wc * o;
+                    }
                 }
             }
             *slope = tp.iter().flatten().map(|v| v * v).sum::<f64>().sqrt();
+            // ||A(b)||_F: the off-diagonal entries (xy, xz, yz) count twice.
+            *curvature = tensor
+                .iter()
+                .map(|a| {
+                    a[0] * a[0]
+                        + a[1] * a[1]
+                        + a[2] * a[2]
+                        + 2.0 * (a[3] * a[3] + a[4] * a[4] + a[5] * a[5])
+                })
+                .sum::<f64>()
+                .sqrt();
             for i in 0..3 {
                 z[i] -= t[i];
             }
@@ -113,9 +152,18 @@ impl LieBijection {
         }
         (
             Vector6::from_fn(|k, _| self.attractor[k] + self.scales[k] * z[k]),
-            slopes,
+            local,
         )
     }
+}
+
+/// The local norms of each coupling layer at the conditioner input b_k of an inverse pass
+/// (indexed by layer): ||T_k'(b_k)||_F and ||A_k(b_k)||_F (see
+/// [`LieBijection::inverse_bounds_on_ball`]).
+#[derive(Clone, Copy, Debug)]
+pub(super) struct LayerNorms {
+    pub(super) slopes: [f64; MAX_LIE_LAYERS],
+    pub(super) curvatures: [f64; MAX_LIE_LAYERS],
 }
 
 /// The least f32 at or above v (+infinity above the f32 range, NaN stays NaN): a slope kept in a
@@ -131,21 +179,16 @@ fn round_up_to_f32(v: f64) -> f32 {
 }
 
 impl LieFlowDs {
-    /// The window bounds from the latent start u0 = psi(y), with the slopes of the inverse
+    /// The window bounds from the latent start u0 = psi(y), with the local norms of the inverse
     /// pass from u0 (docs/math.md, "LieFlow flow and window bounds").
     #[inline]
-    fn window_of_latent(
-        &self,
-        u0: &Vector6<f64>,
-        slopes: &[f64; MAX_LIE_LAYERS],
-        width: f64,
-    ) -> FlowWindow {
+    fn window_of_latent(&self, u0: &Vector6<f64>, local: &LayerNorms, width: f64) -> FlowWindow {
         let alpha = self.rate;
         let n = u0.norm();
         // 1 - e^{-alpha w}, without cancellation for small widths: the latent segment
         // [e^{-alpha w} u0, u0] lies in the ball of this radius around u0.
         let reach = n * -(-alpha * width.max(0.0)).exp_m1();
-        let (l, m) = self.bijection.inverse_bounds_from_slopes(u0, slopes, reach);
+        let (l, m) = self.bijection.inverse_bounds_from_local(u0, local, reach);
         let slack = 1.0 + ROUNDING;
         FlowWindow {
             radius: l * reach * slack,
@@ -177,8 +220,9 @@ impl LieFlowDs {
     }
 
     /// The rollout point at the latent point u = e^{-alpha tau} psi(x): one inverse pass gives
-    /// the state, the velocity J_psi^-1 (-alpha u) and the slopes (docs/math.md, "SE(3) LieFlow:
-    /// flow, sensitivity and window bounds"). At tau = 0 the state is x itself.
+    /// the state, the velocity J_psi^-1 (-alpha u) and the local norms of the first
+    /// [`LOCAL_LAYERS`] layers, rounded up to single precision (docs/math.md, "LieFlow flow and
+    /// window bounds"). At tau = 0 the state is x itself.
     #[inline]
     fn point_at_latent(
         &self,
@@ -187,10 +231,14 @@ impl LieFlowDs {
         tau: f64,
     ) -> RolloutPoint<6> {
         let mut columns = [std::array::from_fn(|k| -self.rate * u[k])];
-        let (state, slopes) = self.bijection.inverse_pass(u, &mut columns);
+        let (state, local) = self.bijection.inverse_pass(u, &mut columns);
         let mut data = [0.0; ROLLOUT_DATA];
-        for (d, &s) in data.iter_mut().zip(&slopes) {
+        let (slopes, curvatures) = data.split_at_mut(LOCAL_LAYERS);
+        for (d, &s) in slopes.iter_mut().zip(&local.slopes) {
             *d = round_up_to_f32(s);
+        }
+        for (d, &c) in curvatures.iter_mut().zip(&local.curvatures) {
+            *d = round_up_to_f32(c);
         }
         RolloutPoint {
             time: tau,
@@ -228,8 +276,8 @@ impl Flow<6> for LieFlowDs {
     fn window(&self, y: &Vector6<f64>, width: f64) -> FlowWindow {
         let u0 = self.bijection.forward(y);
         let mut columns = [];
-        let (_, slopes) = self.bijection.inverse_pass(&u0, &mut columns);
-        self.window_of_latent(&u0, &slopes, width)
+        let (_, local) = self.bijection.inverse_pass(&u0, &mut columns);
+        self.window_of_latent(&u0, &local, width)
     }
 
     /// 1 / (8 alpha): over that time the latent state shrinks by at most e^{-1/8} (12%), so the
@@ -267,22 +315,29 @@ impl Flow<6> for LieFlowDs {
         self.point_at_latent(origin, &self.latent_at(origin, tau), tau)
     }
 
-    /// [`Flow::window`]'s bounds from the point's latent state and its slopes: no pass.
+    /// [`Flow::window`]'s bounds from the point's latent state and its local norms: no pass.
     fn rollout_window(
         &self,
         origin: &RolloutOrigin<6>,
         point: &RolloutPoint<6>,
         width: f64,
     ) -> FlowWindow {
-        // Layers past the point's data: their global slope bound G_k >= ||T_k'(b)||_F.
-        let mut slopes = [0.0; MAX_LIE_LAYERS];
-        for (k, (s, layer)) in slopes.iter_mut().zip(&self.bijection.layers).enumerate() {
-            *s = match point.data.get(k) {
-                Some(&d) => f64::from(d),
-                None => layer.slope_bound,
-            };
+        // Layers past the point's data: their global bounds G_k >= ||T_k'(b)||_F and
+        // K_k >= ||A_k(b)||_F.
+        let mut local = LayerNorms {
+            slopes: [0.0; MAX_LIE_LAYERS],
+            curvatures: [0.0; MAX_LIE_LAYERS],
+        };
+        for (k, layer) in self.bijection.layers.iter().enumerate() {
+            if k < LOCAL_LAYERS {
+                local.slopes[k] = f64::from(point.data[k]);
+                local.curvatures[k] = f64::from(point.data[LOCAL_LAYERS + k]);
+            } else {
+                local.slopes[k] = layer.slope_bound;
+                local.curvatures[k] = layer.bend_bound;
+            }
         }
-        self.window_of_latent(&self.latent_at(origin, point.time), &slopes, width)
+        self.window_of_latent(&self.latent_at(origin, point.time), &local, width)
     }
 
     /// With the origin's J_psi(x): one inverse pass for the six columns.
@@ -305,8 +360,7 @@ impl Flow<6> for LieFlowDs {
 
     /// The window's radius over an unbounded width: the latent path from u = psi(y) is the
     /// segment (0, u], inside B(u, ||u||), so psi^-1 keeps it within L ||u|| of y with L the
-    /// bound of ||D psi^-1|| on that ball (docs/math.md, "SE(3) LieFlow: flow, sensitivity and
-    /// window bounds").
+    /// bound of ||D psi^-1|| on that ball (docs/math.md, "LieFlow flow and window bounds").
     fn rollout_future_radius(&self, origin: &RolloutOrigin<6>, point: &RolloutPoint<6>) -> f64 {
         self.rollout_window(origin, point, f64::INFINITY).radius
     }

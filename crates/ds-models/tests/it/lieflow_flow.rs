@@ -97,11 +97,12 @@ fn window_bounds_hold_on_sampled_windows() {
 }
 
 /// The local bounds of psi^-1 on latent balls: ||D psi^-1|| at sampled points of the ball (the
-/// inverse of J_psi there) is below L, and L is below the global bound.
+/// inverse of J_psi there) is below L, and L is below the global bound; the second difference
+/// of psi^-1 along random directions at points of the ball is below M.
 #[test]
 fn inverse_bounds_on_latent_balls_hold() {
     let mut rng = SmallRng::seed_from_u64(24);
-    let mut ratio: f64 = 0.0;
+    let (mut ratio, mut ratio_m): (f64, f64) = (0.0, 0.0);
     for seed in 0..4 {
         let ds = LieFlowDs::new(random_parameters(400 + seed)).unwrap();
         let psi = ds.bijection();
@@ -118,10 +119,26 @@ fn inverse_bounds_on_latent_balls_hold() {
                 let norm = inverse.svd(false, false).singular_values[0];
                 assert!(norm <= l, "{norm} > {l}");
                 ratio = ratio.max(norm / l);
+                // M against the second difference of psi^-1 along a unit direction d
+                // (D^2 psi^-1(u)[d, d] to O(h^2)), inside the ball.
+                let d = Vector6::from_fn(|_, _| rng.random_range(-1.0..1.0)).normalize();
+                let h = 1e-3 * radius.max(1e-3);
+                let w = centre + (u - centre) * (1.0 - 2.0 * h / radius.max(h));
+                let second = (psi.inverse(&(w + d * h)) - 2.0 * psi.inverse(&w)
+                    + psi.inverse(&(w - d * h)))
+                    / (h * h);
+                assert!(
+                    second.norm() <= m * (1.0 + 1e-3) + 1e-4,
+                    "{} > {m}",
+                    second.norm()
+                );
+                ratio_m = ratio_m.max(second.norm() / m);
             }
         }
     }
     assert!(ratio > 0.1, "{ratio}");
+    // The local curvature bound is not vacuous either.
+    assert!(ratio_m > 0.01, "{ratio_m}");
 }
 
 #[test]
@@ -157,7 +174,7 @@ fn rollout_points_agree_with_the_plain_flow() {
     let (mut worst_window, mut worst_sensitivity) = (0.0f64, 0.0f64);
     let mut deep = random_parameters(510);
     deep.layers.extend(random_parameters(511).layers);
-    assert!(deep.layers.len() > ds_models::ROLLOUT_DATA);
+    assert!(deep.layers.len() > ds_models::ROLLOUT_DATA / 2);
     for seed in 0..5 {
         let ds = LieFlowDs::new(if seed == 4 {
             deep.clone()
@@ -239,4 +256,45 @@ fn unused_point(x: &Vector6<f64>) -> ds_models::RolloutPoint<6> {
         velocity: Vector6::zeros(),
         data: [0.0; ds_models::ROLLOUT_DATA],
     }
+}
+
+/// The rollout's V_L from the latent point equals the certificate's V_L at the state (to
+/// rounding), and the future radius holds the whole rest of the rollout: on random points of
+/// random weights (including a 12-layer bijection), ||phi_s(y) - y|| at 600 times out to 60
+/// time constants stays within it.
+#[test]
+fn rollout_lyapunov_and_future_radius_hold() {
+    let mut rng = SmallRng::seed_from_u64(26);
+    let mut deep = random_parameters(610);
+    deep.layers.extend(random_parameters(611).layers);
+    let mut ratio: f64 = 0.0;
+    for seed in 0..5 {
+        let ds = LieFlowDs::new(if seed == 4 {
+            deep.clone()
+        } else {
+            random_parameters(600 + seed)
+        })
+        .unwrap();
+        for _ in 0..40 {
+            let x = state(&mut rng);
+            let origin = ds.rollout_origin(&x, false);
+            let tau = rng.random_range(0.0..4.0);
+            let p = ds.rollout_point(&origin, &unused_point(&x), tau);
+            let level = ds.rollout_lyapunov(&origin, tau, &p.state);
+            let reference = ds.certificate().lyapunov(&p.state);
+            assert!(
+                (level - reference).abs() <= 1e-12 * (1.0 + reference),
+                "{level} vs {reference}"
+            );
+            let radius = ds.rollout_future_radius(&origin, &p);
+            assert!(radius.is_finite());
+            for k in 0..=600 {
+                let s = 60.0 / ds.rate() * (k as f64 / 600.0).powi(3);
+                let d = (Flow::flow(&ds, &p.state, s) - p.state).norm();
+                assert!(d <= radius * (1.0 + 1e-12) + 1e-13, "{d} > {radius}");
+                ratio = ratio.max(d / radius);
+            }
+        }
+    }
+    assert!(ratio > 0.05, "the radius is never close: {ratio}");
 }
