@@ -2,7 +2,9 @@
 
 use crate::arrays::{self, matrix_out, output, push_rows, vector_out, States};
 use crate::errors::{Class, Failure, Result};
-use ds_models::{DynamicalSystem, Flow, FlowWindow, StabilityCertificate};
+use ds_models::{
+    DynamicalSystem, Flow, FlowWindow, RolloutOrigin, RolloutPoint, StabilityCertificate,
+};
 use nalgebra::{SMatrix, SVector};
 use pyo3::prelude::*;
 use pyo3::PyClassInitializer;
@@ -81,6 +83,52 @@ impl<const N: usize> Flow<N> for FlowDs<N> {
         visit: &mut dyn FnMut(usize, &SVector<f64, N>) -> ControlFlow<()>,
     ) {
         self.0.sample_flow(x, step, count, visit)
+    }
+    fn rollout_origin(&self, x: &SVector<f64, N>, jacobian: bool) -> RolloutOrigin<N> {
+        self.0.rollout_origin(x, jacobian)
+    }
+    fn rollout_point(
+        &self,
+        origin: &RolloutOrigin<N>,
+        from: &RolloutPoint<N>,
+        tau: f64,
+    ) -> RolloutPoint<N> {
+        self.0.rollout_point(origin, from, tau)
+    }
+    fn rollout_window(
+        &self,
+        origin: &RolloutOrigin<N>,
+        point: &RolloutPoint<N>,
+        width: f64,
+    ) -> FlowWindow {
+        self.0.rollout_window(origin, point, width)
+    }
+    fn rollout_sensitivity(
+        &self,
+        origin: &RolloutOrigin<N>,
+        point: &RolloutPoint<N>,
+    ) -> SMatrix<f64, N, N> {
+        self.0.rollout_sensitivity(origin, point)
+    }
+    fn sample_rollout(
+        &self,
+        origin: &RolloutOrigin<N>,
+        step: f64,
+        count: usize,
+        visit: &mut dyn FnMut(usize, &RolloutPoint<N>) -> ControlFlow<()>,
+    ) {
+        self.0.sample_rollout(origin, step, count, visit)
+    }
+    fn rollout_lyapunov(
+        &self,
+        origin: &RolloutOrigin<N>,
+        tau: f64,
+        state: &SVector<f64, N>,
+    ) -> f64 {
+        self.0.rollout_lyapunov(origin, tau, state)
+    }
+    fn rollout_future_radius(&self, origin: &RolloutOrigin<N>, point: &RolloutPoint<N>) -> f64 {
+        self.0.rollout_future_radius(origin, point)
     }
 }
 
