@@ -212,64 +212,87 @@ fn refine<const N: usize, P: Path<N>>(
     depth: usize,
     known: Option<(f64, f64)>,
 ) -> Result<(), Error> {
-    let (bend, radius) = match known {
-        Some(bend) => bend,
-        None => path.bend(a, b),
-    };
-    let taylor = taylor_lower_bound(a.t, a.g, a.d, b.t, b.g, b.d, bend);
-    if a.d < 0.0 && b.d >= 0.0 && !a.minimiser && !b.minimiser && depth < MAX_DEPTH {
-        // A bracket whose whole interval lies above the best value by more than the tie
-        // tolerance holds neither the minimiser nor a tie with it: not worth locating.
-        if taylor > search.best.min(search.cap) + search.tie {
+    let (mut a, mut b) = (*a, *b);
+    let mut known = known;
+    // Each pass handles [a, b]; a march (a split at the reach of one end's envelope) refines the
+    // piece at that end one level deeper and goes on with the rest in the next pass at the same
+    // depth: a march is a loop, bounded by the probe budget, not a descent bounded by the depth
+    // limit, which long horizons with small certified pieces used to exhaust, leaving a `Bound`
+    // far below the minimum (docs/math.md, "Minimum search"). The stack still grows only with
+    // bisections and brackets.
+    loop {
+        let (bend, radius) = match known.take() {
+            Some(bend) => bend,
+            None => path.bend(&a, &b),
+        };
+        let taylor = taylor_lower_bound(a.t, a.g, a.d, b.t, b.g, b.d, bend);
+        if a.d < 0.0 && b.d >= 0.0 && !a.minimiser && !b.minimiser && depth < MAX_DEPTH {
+            // A bracket whose whole interval lies above the best value by more than the tie
+            // tolerance holds neither the minimiser nor a tie with it: not worth locating.
+            if taylor > search.best.min(search.cap) + search.tie {
+                return Ok(());
+            }
+            let m = path.locate(&a, &b)?;
+            search.attained(m.g);
+            if m.t > a.t && m.t < b.t {
+                refine(path, search, &a, &m, depth + 1, None)?;
+                return refine(path, search, &m, &b, depth + 1, None);
+            }
+        }
+        let threshold = search.threshold();
+        if taylor >= threshold {
             return Ok(());
         }
-        let m = path.locate(a, b)?;
-        search.attained(m.g);
-        if m.t > a.t && m.t < b.t {
-            refine(path, search, a, &m, depth + 1, None)?;
-            return refine(path, search, &m, b, depth + 1, None);
-        }
-    }
-    let threshold = search.threshold();
-    if taylor >= threshold {
-        return Ok(());
-    }
-    // NaN bounds compare false and are never certified.
-    let ball = path.ball_bound(a, radius);
-    let lower = if ball.is_nan() || taylor.is_nan() {
-        f64::NAN
-    } else {
-        ball.max(taylor)
-    };
-    if lower >= threshold {
-        return Ok(());
-    }
-    let (mut mid, side) = split(a, b, bend, threshold);
-    if side != Side::Middle {
-        // Where the bend bound comes from the size of the interval's ball (a concavity that
-        // grows as the ball nears a star's centre), halving the interval tightens it far more
-        // than marching with it: bisect.
-        let half = Probe {
-            t: 0.5 * (a.t + b.t),
-            ..*a
-        };
-        if path.bend(a, &half).0 < 0.25 * bend {
-            mid = half.t;
-        }
-    }
-    if depth >= MAX_DEPTH || search.budget == 0 || !(mid > a.t && mid < b.t) {
-        search.floor = search.floor.min(if lower.is_nan() {
-            f64::NEG_INFINITY
+        // NaN bounds compare false and are never certified.
+        let ball = path.ball_bound(&a, radius);
+        let lower = if ball.is_nan() || taylor.is_nan() {
+            f64::NAN
         } else {
-            lower
-        });
-        return Ok(());
+            ball.max(taylor)
+        };
+        if lower >= threshold {
+            return Ok(());
+        }
+        let (mut mid, mut side) = split(&a, &b, bend, threshold);
+        if side != Side::Middle {
+            // Where the bend bound comes from the size of the interval's ball (a concavity that
+            // grows as the ball nears a star's centre), halving the interval tightens it far more
+            // than marching with it: bisect.
+            let half = Probe {
+                t: 0.5 * (a.t + b.t),
+                ..a
+            };
+            if path.bend(&a, &half).0 < 0.25 * bend {
+                mid = half.t;
+                side = Side::Middle;
+            }
+        }
+        if depth >= MAX_DEPTH || search.budget == 0 || !(mid > a.t && mid < b.t) {
+            search.floor = search.floor.min(if lower.is_nan() {
+                f64::NEG_INFINITY
+            } else {
+                lower
+            });
+            return Ok(());
+        }
+        search.budget -= 1;
+        let m = path.probe(mid)?;
+        search.attained(m.g);
+        match side {
+            Side::Low => {
+                refine(path, search, &a, &m, depth + 1, None)?;
+                a = m;
+            }
+            Side::High => {
+                refine(path, search, &m, &b, depth + 1, None)?;
+                b = m;
+            }
+            Side::Middle => {
+                refine(path, search, &a, &m, depth + 1, None)?;
+                return refine(path, search, &m, &b, depth + 1, None);
+            }
+        }
     }
-    search.budget -= 1;
-    let m = path.probe(mid)?;
-    search.attained(m.g);
-    refine(path, search, a, &m, depth + 1, None)?;
-    refine(path, search, &m, b, depth + 1, None)
 }
 
 /// Which piece of a split is the one its envelope certifies.

@@ -331,7 +331,13 @@ fn trained_pouring_weights_give_a_sound_and_usable_value() {
     );
     // Measured: 17 of the 150 values are bounds (22 with the global second-derivative bounds
     // K_k, before the local curvature bound), 6 of 32 safe states called unsafe.
-    assert!(bound <= 20, "{bound} of 150 values are bounds");
+    // Measured 0 and 0 since marches no longer count toward the search depth (docs/math.md,
+    // "Minimum search"); a little room for platform rounding.
+    assert!(bound <= 3, "{bound} of 150 values are bounds");
+    assert!(
+        false_unsafe <= 3,
+        "{false_unsafe} of {safe_ref} safe states called unsafe"
+    );
     assert!(
         false_unsafe * 5 <= safe_ref,
         "{false_unsafe} of {safe_ref} safe states called unsafe"
