@@ -136,7 +136,7 @@ const CASES: &[(&[&str], Expect)] = {
         (&["train-node", "JShape"], Usage("error: unexpected argument `JShape`", "train-node [--shape")),
         (&["reproduce-paper", "--bogus"], Usage("error: unknown option `--bogus`", "reproduce-paper [--only")),
         (&["reproduce-paper", "--only"], Exact("error: --only: missing value")),
-        (&["reproduce-paper", "--only", "nope", "--out", "{dir}/new"], Exact("error: --only: unknown output id `nope`; known: spiral-landscape, table1, headon, main-a, main-b, main-c, main-de")),
+        (&["reproduce-paper", "--only", "nope", "--out", "{dir}/new"], Exact("error: --only: unknown output id `nope`; known: spiral-landscape, table1, headon, main-a, main-b, main-c, main-de, table2, reactive")),
         (&["tidy", "extra"], Usage("error: unexpected argument `extra`", "tidy")),
         // The liveness benchmark: flags checked before any run.
         (&["liveness", "--runs-per-family", "0"], Exact("error: --runs-per-family: expected an integer from 1 to 10000000, found `0`")),
@@ -148,6 +148,12 @@ const CASES: &[(&[&str], Expect)] = {
         (&["liveness", "--families", "node,node"], Exact("error: --families: family `node` given twice")),
         (&["liveness", "--families"], Exact("error: --families: missing value")),
         (&["liveness", "--bogus"], Usage("error: unknown option `--bogus`", "liveness [--runs-per-family")),
+        // The SE(3) soundness check: flags checked before any work.
+        (&["se3-soundness", "--samples", "0"], Exact("error: --samples: expected an integer from 1 to 1000000, found `0`")),
+        (&["se3-soundness", "--threads", "0"], Exact("error: --threads: expected an integer from 1 to 256, found `0`")),
+        (&["se3-soundness", "--skills", "pouring,nope"], Line("error: --skills: unknown CLFD skill `nope`; known: ")),
+        (&["se3-soundness", "--skills", "pouring,pouring"], Exact("error: --skills: `pouring` is given twice (position 2)")),
+        (&["se3-soundness", "--bogus"], Usage("error: unknown option `--bogus`", "se3-soundness [--samples")),
         (&["liveness", "--out", "{dir}/afile"], Exact("error: --out: {dir}/afile: is not a folder")),
         (&["liveness", "--out", "{dir}/afile/sub"], Exact("error: --out: {dir}/afile: is not a folder, so {dir}/afile/sub cannot be created")),
         (&["frobnicate"], Usage("error: unknown command `frobnicate`", "train-node [--shape")),

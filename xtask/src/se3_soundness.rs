@@ -229,7 +229,14 @@ pub fn se3_soundness_command(args: &[String]) -> Result<()> {
                     .value(flag)?
                     .split(',')
                     .map(|s| crate::lieflow::skill(flag, s))
-                    .collect::<Result<_>>()?
+                    .collect::<Result<_>>()?;
+                if let Some((k, s)) = skills
+                    .iter()
+                    .enumerate()
+                    .find(|(k, s)| skills[..*k].contains(s))
+                {
+                    bail!("--skills: `{s}` is given twice (position {})", k + 1);
+                }
             }
             "--data-dir" => source = source.with_data_dir(opts.path(flag)?),
             other => return Err(opts.unknown(other)),
