@@ -239,6 +239,13 @@ pub struct ArmSample {
     pub safety: f64,
 }
 
+impl ArmSample {
+    /// The task-space correction: the commanded minus the nominal TCP velocity, m/s.
+    pub fn linear_correction(&self) -> Vector3<f64> {
+        self.command.linear - self.nominal.linear
+    }
+}
+
 /// How an arm run ended.
 #[derive(Clone, Debug, PartialEq)]
 pub enum ArmOutcome {
@@ -294,7 +301,7 @@ impl ArmTrace {
                 state: s.position,
                 command: s.command.linear,
                 nominal: s.nominal.linear,
-                correction: s.command.linear - s.nominal.linear,
+                correction: s.linear_correction(),
                 status: s.status,
                 value: s.value,
                 safety: s.safety,
@@ -410,11 +417,8 @@ where
             }
             // A twist whose latency ends at this tick takes effect before the tick makes the next
             // (latency <= one control period: at most one is pending).
-            if let Some((from, twist)) = pending {
-                if k >= from {
-                    target = twist;
-                    pending = None;
-                }
+            if let Some(twist) = due(&mut pending, k) {
+                target = twist;
             }
             if k % divider == 0 {
                 let sample = match tick(chart, filter, scene, &pose, q, time, h) {
@@ -450,11 +454,8 @@ where
                 break;
             }
             // The latest twist, once its latency has passed (for a latency of 0, this tick's).
-            if let Some((from, twist)) = pending {
-                if k >= from {
-                    target = twist;
-                    pending = None;
-                }
+            if let Some(twist) = due(&mut pending, k) {
+                target = twist;
             }
             let stepped = shaper
                 .step(&target, &q)
@@ -474,6 +475,17 @@ where
         }
     };
     Ok(trace)
+}
+
+/// The pending twist if its latency has passed at plant step `k` (it is then no longer pending).
+fn due(pending: &mut Option<(usize, arm::Twist)>, k: usize) -> Option<arm::Twist> {
+    match *pending {
+        Some((from, twist)) if k >= from => {
+            *pending = None;
+            Some(twist)
+        }
+        _ => None,
+    }
 }
 
 /// One control tick at the measured pose: the scene's update, the filter on the chart, the

@@ -113,7 +113,7 @@ fn coloured_path(
     let mut lines: Vec<Line> = Vec::new();
     let mut current = f64::NAN;
     for s in &trace.samples {
-        let u = (s.command.linear - s.nominal.linear).norm();
+        let u = s.linear_correction().norm();
         let l = level(u);
         let point = (s.position[axes.0], s.position[axes.1]);
         if l != current {
@@ -250,13 +250,13 @@ fn run_json(r: &Skillrun) -> Value {
         .filtered
         .samples
         .iter()
-        .filter(|s| (s.command.linear - s.nominal.linear).norm() > 1e-6)
+        .filter(|s| s.linear_correction().norm() > 1e-6)
         .count();
     let peak = r
         .filtered
         .samples
         .iter()
-        .map(|s| (s.command.linear - s.nominal.linear).norm())
+        .map(|s| s.linear_correction().norm())
         .fold(0.0, f64::max);
     json!({
         "sphere_from_m": r.script.from.iter().map(|v| round9(*v)).collect::<Vec<_>>(),
@@ -305,7 +305,7 @@ pub fn make(ctx: &mut super::Context<'_>) -> Result<Produced> {
     let u_scale = runs
         .iter()
         .flat_map(|r| &r.filtered.samples)
-        .map(|s| (s.command.linear - s.nominal.linear).norm())
+        .map(|s| s.linear_correction().norm())
         .fold(0.0, f64::max);
     let mut panels = Vec::new();
     for (r, (_, title)) in runs.iter().zip(SKILLS) {

@@ -102,7 +102,7 @@ fn first_correction(trace: &ArmTrace) -> Option<f64> {
     trace
         .samples
         .iter()
-        .find(|s| (s.command.linear - s.nominal.linear).norm() > eps)
+        .find(|s| s.linear_correction().norm() > eps)
         .map(|s| s.time)
 }
 
