@@ -98,11 +98,11 @@ pub struct FlowWindow {
     pub acceleration: f64,
 }
 
-/// The entries of a flow's own data at a rollout point ([`RolloutPoint::data`]): two per LieFlow
+/// The entries of a flow's own data at a rollout point ([`RolloutPoint::data`]): four per LieFlow
 /// coupling layer for the first eight (the depth of the trained LieFlow weights; deeper layers
-/// use their global bounds). Few, so that a point copies in a few moves: the minimum search
-/// keeps one per probe, also for flows that have no data.
-pub const ROLLOUT_DATA: usize = 16;
+/// use their global bounds) and one more. Few, so that a point copies in a few moves: the
+/// minimum search keeps one per probe, also for flows that have no data.
+pub const ROLLOUT_DATA: usize = 33;
 
 /// What a flow computes once per rollout from its initial state x ([`Flow::rollout_origin`]),
 /// so that every later point costs less: x itself by default; for the LieFlow DS the latent
@@ -142,7 +142,8 @@ pub struct RolloutPoint<const N: usize> {
     /// Flow-specific numbers computed with the state, in single precision so that a point stays
     /// small to copy (each flow rounds them the way its bounds need: the LieFlow DS keeps
     /// ||T_k'(b_k)||_F and the curvature norm ||A_k(b_k)||_F of its first eight coupling layers
-    /// at this point, rounded up); zero by default.
+    /// at this point and the norms of the path's tangent and second derivative there, rounded
+    /// up); zero by default.
     pub data: [f32; ROLLOUT_DATA],
 }
 
@@ -272,6 +273,13 @@ pub trait Flow<const N: usize>: DynamicalSystem<N> {
     fn rollout_future_radius(&self, origin: &RolloutOrigin<N>, point: &RolloutPoint<N>) -> f64 {
         let _ = (origin, point);
         f64::INFINITY
+    }
+    /// Whether a rollout point costs far more than keeping a copy of it (a pass through a
+    /// network, as for the LieFlow DS): a minimum search then keeps the points of its first
+    /// pass over the grid for the second instead of computing them again. False by default (a
+    /// closed-form rotation is cheaper than the copy).
+    fn costly_points(&self) -> bool {
+        false
     }
 }
 
@@ -404,6 +412,9 @@ impl<const N: usize, T: Flow<N> + ?Sized> Flow<N> for &T {
     fn rollout_future_radius(&self, origin: &RolloutOrigin<N>, point: &RolloutPoint<N>) -> f64 {
         (**self).rollout_future_radius(origin, point)
     }
+    fn costly_points(&self) -> bool {
+        (**self).costly_points()
+    }
 }
 
 impl<const N: usize, T: Flow<N> + ?Sized> Flow<N> for Box<T> {
@@ -481,6 +492,9 @@ impl<const N: usize, T: Flow<N> + ?Sized> Flow<N> for Box<T> {
     fn rollout_future_radius(&self, origin: &RolloutOrigin<N>, point: &RolloutPoint<N>) -> f64 {
         (**self).rollout_future_radius(origin, point)
     }
+    fn costly_points(&self) -> bool {
+        (**self).costly_points()
+    }
 }
 
 impl<const N: usize, T: Flow<N> + ?Sized> Flow<N> for std::sync::Arc<T> {
@@ -557,6 +571,9 @@ impl<const N: usize, T: Flow<N> + ?Sized> Flow<N> for std::sync::Arc<T> {
     }
     fn rollout_future_radius(&self, origin: &RolloutOrigin<N>, point: &RolloutPoint<N>) -> f64 {
         (**self).rollout_future_radius(origin, point)
+    }
+    fn costly_points(&self) -> bool {
+        (**self).costly_points()
     }
 }
 

@@ -25,6 +25,7 @@ use nalgebra::{Matrix6, Vector6};
 use std::sync::Arc;
 
 mod flow;
+mod trig;
 
 /// The most coupling layers a LieFlow bijection may have.
 pub const MAX_LIE_LAYERS: usize = 32;
@@ -78,11 +79,41 @@ struct Layer {
     slope_bound: f64,
     /// K = sum ||w_j|| ||omega_j||^2, the Lipschitz constant of T' (and the bound of ||D^2 t||).
     bend_bound: f64,
-    /// The entries (xx, yy, zz, xy, xz, yz) of omega_j omega_j^T, per feature.
-    outer: Vec<[f64; 6]>,
+    /// The features by coordinate, for the inverse pass's vectorised loops.
+    columns: FeatureColumns,
     /// J = sum ||w_j|| ||omega_j||^3, the Lipschitz constant of b -> sum_j w_j cos(omega_j . b +
     /// beta_j) omega_j omega_j^T in the tensor Frobenius norm.
     twist_bound: f64,
+}
+
+/// A layer's features by coordinate (a structure of arrays, each indexed by feature j), so that
+/// the inverse pass's sums over features run over contiguous memory and vectorise.
+#[derive(Clone, Debug)]
+struct FeatureColumns {
+    /// omega_j's three entries.
+    omega: [Vec<f64>; 3],
+    /// w_j's three entries.
+    weight: [Vec<f64>; 3],
+    /// The entries (xx, yy, zz, xy, xz, yz) of omega_j omega_j^T.
+    outer: [Vec<f64>; 6],
+}
+
+impl FeatureColumns {
+    fn new(frequencies: &[[f64; 3]], weights: &[[f64; 3]]) -> Self {
+        let outer_entry = |a: usize, b: usize| frequencies.iter().map(|o| o[a] * o[b]).collect();
+        Self {
+            omega: std::array::from_fn(|c| frequencies.iter().map(|o| o[c]).collect()),
+            weight: std::array::from_fn(|r| weights.iter().map(|w| w[r]).collect()),
+            outer: [
+                outer_entry(0, 0),
+                outer_entry(1, 1),
+                outer_entry(2, 2),
+                outer_entry(0, 1),
+                outer_entry(0, 2),
+                outer_entry(1, 2),
+            ],
+        }
+    }
 }
 
 impl Layer {
@@ -287,19 +318,7 @@ impl LieBijection {
                 .map(|(w, om)| norm3(w) * norm3(om).powi(3))
                 .sum::<f64>();
             finite("coupling twist bound", twist_bound)?;
-            let outer = frequencies
-                .iter()
-                .map(|o| {
-                    [
-                        o[0] * o[0],
-                        o[1] * o[1],
-                        o[2] * o[2],
-                        o[0] * o[1],
-                        o[0] * o[2],
-                        o[1] * o[2],
-                    ]
-                })
-                .collect();
+            let columns = FeatureColumns::new(&frequencies, &weights);
             layers.push(Layer {
                 mixing,
                 frequencies,
@@ -308,7 +327,7 @@ impl LieBijection {
                 linear,
                 slope_bound,
                 bend_bound,
-                outer,
+                columns,
                 twist_bound,
             });
         }

@@ -2,7 +2,10 @@
 //! minimum search certifies with, and the time scale (docs/math.md, "LieFlow flow and window
 //! bounds").
 
-use super::{shear_norm, LieBijection, LieFlowDs, MAX_LIE_LAYERS, ORTHOGONALITY_TOLERANCE};
+use super::trig::sin_cos_block;
+use super::{
+    shear_norm, LieBijection, LieFlowDs, MAX_LIE_FEATURES, MAX_LIE_LAYERS, ORTHOGONALITY_TOLERANCE,
+};
 use crate::{Flow, FlowWindow, RolloutOrigin, RolloutPoint, ROLLOUT_DATA};
 use nalgebra::{Matrix6, Vector6};
 use std::ops::ControlFlow;
@@ -10,9 +13,10 @@ use std::ops::ControlFlow;
 /// The flow's time scale in units of 1 / alpha ([`Flow::time_scale`]).
 const TIME_SCALE_FRACTION: f64 = 0.125;
 
-/// The layers whose local norms a rollout point keeps: its data holds their slopes, then their
-/// curvatures.
-const LOCAL_LAYERS: usize = ROLLOUT_DATA / 2;
+/// The layers whose local norms a rollout point keeps: its data holds their slopes, their
+/// curvatures, the path tangent's and second derivative's norms at their inputs, then the norm of
+/// the path's second derivative ([`PathNorms`]).
+const LOCAL_LAYERS: usize = (ROLLOUT_DATA - 1) / 4;
 
 /// Relative slack on every window bound, for the rounding of psi(y) and of the bounds.
 const ROUNDING: f64 = 1e-9;
@@ -23,8 +27,9 @@ impl LieBijection {
     /// window bounds").
     /// The ball is pushed through the inverse layers h_k(w) = Q_k^T (a - t_k(b), b), last layer
     /// first: on a ball of radius r around w_c,
-    /// ||T_k'(b)|| <= g = min(||T_k'(b_c)||_F + K_k r, G_k) with K_k = sum_j ||w_j|| ||omega_j||^2
-    /// (the Lipschitz constant of T_k'), so h_k is L_k = (1 + 3 tol) (g + sqrt(g^2 + 4)) / 2
+    /// ||T_k'(b)|| <= g = min(||T_k'(b_c)||_F + min(kappa r + J_k r^2 / 2, K_k r), G_k) with
+    /// kappa = ||A_k(b_c)||_F (below) and K_k = sum_j ||w_j|| ||omega_j||^2 (the Lipschitz
+    /// constant of T_k'; see `Layer::slope_change`), so h_k is L_k = (1 + 3 tol) (g + sqrt(g^2 + 4)) / 2
     /// Lipschitz there and maps the ball into B(h_k(w_c), L_k r); ||D^2 h_k|| <= (1 + 3 tol) c
     /// with c = min(||A_k(b_c)||_F + J_k r, K_k), A_k(b) = sum_j w_j cos(omega_j . b + beta_j)
     /// omega_j omega_j^T (a 3 x 3 x 3 tensor, D^2 t_k(b)[v, v] = -A_k(b)[v, v]) and
@@ -33,66 +38,121 @@ impl LieBijection {
     /// relative 1e-9. NaN for a non-finite centre.
     pub fn inverse_bounds_on_ball(&self, centre: &Vector6<f64>, radius: f64) -> (f64, f64) {
         let mut columns = [];
-        let (_, local) = self.inverse_pass(centre, &mut columns);
-        self.inverse_bounds_from_local(centre, &local, radius)
+        let (_, local) = self.inverse_pass(centre, &mut columns, false);
+        let bounds = self.inverse_bounds_from_local(centre, &local, radius, f64::INFINITY);
+        (bounds.lipschitz, bounds.second)
     }
 
     /// [`LieBijection::inverse_bounds_on_ball`] from the local norms ([`LayerNorms`], indexed
     /// by layer) at the conditioner inputs of the inverse pass from `centre`, as
-    /// [`LieBijection::inverse_pass`] returns them: no pass of its own.
+    /// [`LieBijection::inverse_pass`] returns them: no pass of its own. Where the norms carry the
+    /// path ([`PathNorms`]), also how far the path's tangent and second derivative can move
+    /// along the latent segment {lambda centre} for 1 - lambda in [0, `span` alpha] (which lies
+    /// in the ball; `span` in seconds, +infinity for the ball alone), whose image at each layer
+    /// is within `span` times the tangent's bound of the centre's (docs/math.md, "LieFlow flow
+    /// and window bounds", "Path bounds").
     pub(super) fn inverse_bounds_from_local(
         &self,
         centre: &Vector6<f64>,
         local: &LayerNorms,
         radius: f64,
-    ) -> (f64, f64) {
+        span: f64,
+    ) -> BallBounds {
         let q = 1.0 + 3.0 * ORTHOGONALITY_TOLERANCE;
         // Rounding of the pushed centres, as an absolute widening of the ball.
-        let mut r = radius.max(0.0) + 1e-12 * (1.0 + centre.norm());
+        let widening = 1e-12 * (1.0 + centre.norm() + norm6(&self.offset));
+        // A NaN radius is read as the whole space (the global bounds), never as a point.
+        let radius = if radius.is_nan() {
+            f64::INFINITY
+        } else {
+            radius.max(0.0)
+        };
+        let mut r = radius + widening;
         let (mut l, mut m) = (1.0f64, 0.0f64);
-        for ((layer, &slope), &curvature) in self
-            .layers
-            .iter()
-            .zip(&local.slopes)
-            .zip(&local.curvatures)
-            .rev()
-        {
-            let g = (slope + layer.bend_bound * r).min(layer.slope_bound);
+        // rho_t, rho_s: how far the tangent D psi^-1 v and the second derivative
+        // D^2 psi^-1 [v, v] along the path direction v can be from their values at the centre.
+        let (mut rho_t, mut rho_s) = (0.0f64, 0.0f64);
+        for (k, layer) in self.layers.iter().enumerate().rev() {
+            let (slope, curvature) = (local.slopes[k], local.curvatures[k]);
+            let g = (slope + layer.slope_change(curvature, r)).min(layer.slope_bound);
             let lh = q * shear_norm(g);
-            let mh = q * (curvature + layer.twist_bound * r).min(layer.bend_bound);
+            let c = (curvature + layer.twist_bound * r).min(layer.bend_bound);
+            let mh = q * c;
+            if let Some(path) = &local.path {
+                let (tb, sb) = (path.tangents[k], path.seconds[k]);
+                // The segment's conditioner inputs b lie within rs of b_c: the ball's radius,
+                // or the segment's length in b, span (||v_b|| + rho_t) (NaN never tightens).
+                let along = span * (tb + rho_t) + widening;
+                let rs = if along < r { along } else { r };
+                let change = layer.slope_change(curvature, rs);
+                let gs = (slope + change).min(layer.slope_bound);
+                let ls = q * shear_norm(gs);
+                let cs = (curvature + layer.twist_bound * rs).min(layer.bend_bound);
+                // ||T'(b) - T'(b_c)||_F and ||A(b) - A(b_c)||_F there.
+                let dt = change.min(slope + gs);
+                let da = (layer.twist_bound * rs).min(curvature + cs);
+                let wide = tb + rho_t;
+                rho_s =
+                    ls * rho_s + q * (dt * sb + da * wide * wide + curvature * rho_t * (tb + wide));
+                rho_t = ls * rho_t + q * dt * tb;
+            }
             m = mh * l * l + lh * m;
             l *= lh;
             r *= lh;
         }
         let max = self.scales.iter().copied().fold(0.0, f64::max);
         let slack = 1.0 + ROUNDING;
-        (max * l * slack, max * m * slack)
+        BallBounds {
+            lipschitz: max * l * slack,
+            second: max * m * slack,
+            path: local
+                .path
+                .map(|_| (max * rho_t * slack, max * rho_s * slack)),
+        }
     }
 
     /// One inverse pass from the latent point `u`: psi^-1(u), each column v of `columns`
     /// replaced by its pull-back S J_Phi^-1 v there (J_psi(psi^-1(u))^-1 v), and
-    /// ||T_k'(b_k)||_F of every layer k at its conditioner input b_k (indexed by layer). Each
-    /// layer evaluates one sin_cos per feature and T_k'(b_k) once, for the shift, the slope and
-    /// every column (docs/math.md, "LieFlow flow and window bounds").
+    /// ||T_k'(b_k)||_F and ||A_k(b_k)||_F of every layer k at its conditioner input b_k (indexed
+    /// by layer). With `along`, the first column is the path's direction v and the pass also
+    /// carries the path's second derivative D^2 Phi^-1 [v, v] ([`PathNorms`]). Each layer
+    /// evaluates one sin_cos per feature and T_k'(b_k) once, for the shift, the slope and every
+    /// column (docs/math.md, "LieFlow flow and window bounds").
     #[inline]
     pub(super) fn inverse_pass<const C: usize>(
         &self,
         u: &Vector6<f64>,
         columns: &mut [[f64; 6]; C],
+        along: bool,
     ) -> (Vector6<f64>, LayerNorms) {
+        let along = along && C > 0;
         let mut local = LayerNorms {
             slopes: [0.0; MAX_LIE_LAYERS],
             curvatures: [0.0; MAX_LIE_LAYERS],
+            path: None,
         };
+        let mut path = PathNorms {
+            tangents: [0.0; MAX_LIE_LAYERS],
+            seconds: [0.0; MAX_LIE_LAYERS],
+            speed: 0.0,
+            second: 0.0,
+        };
+        // D^2 Phi^-1 [v, v] so far: zero at the latent input.
+        let mut second = [0.0f64; 6];
         let mut z: [f64; 6] = std::array::from_fn(|k| u[k] + self.offset[k]);
-        for ((layer, slope), curvature) in self
-            .layers
-            .iter()
-            .zip(local.slopes.iter_mut())
-            .zip(local.curvatures.iter_mut())
-            .rev()
-        {
+        // Per-feature scratch, reused by every layer (each reads only the entries it wrote).
+        let mut args = [0.0; MAX_LIE_FEATURES];
+        let (mut sines, mut cosines) = ([0.0; MAX_LIE_FEATURES], [0.0; MAX_LIE_FEATURES]);
+        let (mut weighted_cos, mut weighted_sin) =
+            ([0.0; MAX_LIE_FEATURES], [0.0; MAX_LIE_FEATURES]);
+        let mut cos_dv2 = [0.0; MAX_LIE_FEATURES];
+        for (k, layer) in self.layers.iter().enumerate().rev() {
             let b = [z[3], z[4], z[5]];
+            let vb = match columns.first() {
+                Some(v) if along => [v[3], v[4], v[5]],
+                _ => [0.0; 3],
+            };
+            let sb = [second[3], second[4], second[5]];
             let mut t = [0.0; 3];
             for (r, tr) in t.iter_mut().enumerate() {
                 let c = &layer.linear[r];
@@ -100,30 +160,62 @@ impl LieBijection {
             }
             let mut tp = layer.linear;
             let mut tensor = [[0.0; 6]; 3];
-            for (((om, &be), w), outer) in layer
-                .frequencies
-                .iter()
+            // A(b)[v_b, v_b] = sum_j w_j cos(omega_j . b + beta_j) (omega_j . v_b)^2.
+            let mut bent = [0.0; 3];
+            let features = layer.phases.len().min(MAX_LIE_FEATURES);
+            let soa = &layer.columns;
+            let [o0, o1, o2] = &soa.omega;
+            let (o0, o1, o2) = (&o0[..features], &o1[..features], &o2[..features]);
+            for ((((arg, a), b1), b2), &be) in args[..features]
+                .iter_mut()
+                .zip(o0)
+                .zip(o1)
+                .zip(o2)
                 .zip(&layer.phases)
-                .zip(&layer.weights)
-                .zip(&layer.outer)
             {
-                let arg = b[0] * om[0] + b[1] * om[1] + b[2] * om[2] + be;
-                let (sin, cos) = arg.sin_cos();
-                for r in 0..3 {
-                    t[r] += cos * w[r];
-                    let ws = w[r] * sin;
-                    for (entry, oc) in tp[r].iter_mut().zip(om) {
-                        *entry -= ws * oc;
-                    }
-                    let wc = w[r] * cos;
-                    for (entry, o) in tensor[r].iter_mut().zip(outer) {
-                        *entry += wc * o;
-                    }
+                *arg = b[0] * a + b[1] * b1 + b[2] * b2 + be;
+            }
+            sin_cos_block(&args, features, &mut sines, &mut cosines);
+            let (sines, cosines) = (&sines[..features], &cosines[..features]);
+            if along {
+                for ((((d, a), b1), b2), &cos) in cos_dv2[..features]
+                    .iter_mut()
+                    .zip(o0)
+                    .zip(o1)
+                    .zip(o2)
+                    .zip(cosines)
+                {
+                    let dv = vb[0] * a + vb[1] * b1 + vb[2] * b2;
+                    *d = cos * dv * dv;
                 }
             }
-            *slope = tp.iter().flatten().map(|v| v * v).sum::<f64>().sqrt();
+            for r in 0..3 {
+                let w = &soa.weight[r][..features];
+                for ((((wc, ws), &wj), &sin), &cos) in weighted_cos[..features]
+                    .iter_mut()
+                    .zip(&mut weighted_sin[..features])
+                    .zip(w)
+                    .zip(sines)
+                    .zip(cosines)
+                {
+                    *wc = wj * cos;
+                    *ws = wj * sin;
+                }
+                let (wc, ws) = (&weighted_cos[..features], &weighted_sin[..features]);
+                t[r] += lane_sum(wc);
+                if along {
+                    bent[r] = dot(w, &cos_dv2[..features]);
+                }
+                for (entry, om) in tp[r].iter_mut().zip(&soa.omega) {
+                    *entry -= dot(ws, &om[..features]);
+                }
+                for (entry, outer) in tensor[r].iter_mut().zip(&soa.outer) {
+                    *entry = dot(wc, &outer[..features]);
+                }
+            }
+            local.slopes[k] = tp.iter().flatten().map(|v| v * v).sum::<f64>().sqrt();
             // ||A(b)||_F: the off-diagonal entries (xy, xz, yz) count twice.
-            *curvature = tensor
+            local.curvatures[k] = tensor
                 .iter()
                 .map(|a| {
                     a[0] * a[0]
@@ -144,11 +236,32 @@ impl LieBijection {
                 }
                 *v = layer.unmix(v);
             }
+            if along {
+                // a <- a - t(b): D^2 a'[v, v] = D^2 a[v, v] - T'(b) D^2 b[v, v] + A(b)[v_b, v_b].
+                path.tangents[k] = norm3(&vb);
+                path.seconds[k] = norm3(&sb);
+                for ((si, row), add) in second.iter_mut().zip(&tp).zip(bent) {
+                    *si += add - (row[0] * sb[0] + row[1] * sb[1] + row[2] * sb[2]);
+                }
+                second = layer.unmix(&second);
+            }
         }
         for v in columns.iter_mut() {
             for (vk, s) in v.iter_mut().zip(&self.scales) {
                 *vk *= s;
             }
+        }
+        if along {
+            path.speed = columns.first().map_or(0.0, |v| {
+                norm3(&[v[0], v[1], v[2]]).hypot(norm3(&[v[3], v[4], v[5]]))
+            });
+            path.second = second
+                .iter()
+                .zip(&self.scales)
+                .map(|(v, s)| (v * s) * (v * s))
+                .sum::<f64>()
+                .sqrt();
+            local.path = Some(path);
         }
         (
             Vector6::from_fn(|k, _| self.attractor[k] + self.scales[k] * z[k]),
@@ -157,13 +270,98 @@ impl LieBijection {
     }
 }
 
+impl super::Layer {
+    /// A bound of ||T'(b) - T'(b_c)||_F for ||b - b_c|| <= r, given kappa = ||A(b_c)||_F: the
+    /// derivative of T' in a direction d is the contraction A(b)[d], of norm at most
+    /// ||A(b)||_F ||d|| <= (kappa + J ||b - b_c||) ||d||, so integrating along the segment gives
+    /// kappa r + J r^2 / 2; never above K r (docs/math.md, "LieFlow flow and window bounds").
+    #[inline]
+    fn slope_change(&self, kappa: f64, r: f64) -> f64 {
+        let local = (kappa + 0.5 * self.twist_bound * r) * r;
+        if local < self.bend_bound * r {
+            local
+        } else {
+            self.bend_bound * r
+        }
+    }
+}
+
+/// sum_j a_j b_j in four interleaved partial sums, so that it vectorises.
+#[inline(always)]
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let mut lanes = [0.0f64; 4];
+    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
+    let tail: f64 = ca
+        .remainder()
+        .iter()
+        .zip(cb.remainder())
+        .map(|(x, y)| x * y)
+        .sum();
+    for (x, y) in ca.zip(cb) {
+        for i in 0..4 {
+            lanes[i] += x[i] * y[i];
+        }
+    }
+    (lanes[0] + lanes[1]) + (lanes[2] + lanes[3]) + tail
+}
+
+/// sum_j a_j in four interleaved partial sums.
+#[inline(always)]
+fn lane_sum(a: &[f64]) -> f64 {
+    let mut lanes = [0.0f64; 4];
+    let chunks = a.chunks_exact(4);
+    let tail: f64 = chunks.remainder().iter().sum();
+    for x in chunks {
+        for i in 0..4 {
+            lanes[i] += x[i];
+        }
+    }
+    (lanes[0] + lanes[1]) + (lanes[2] + lanes[3]) + tail
+}
+
+/// The Euclidean norm of a 6-vector.
+#[inline]
+fn norm6(v: &[f64; 6]) -> f64 {
+    v.iter().map(|x| x * x).sum::<f64>().sqrt()
+}
+
+/// The Euclidean norm of a 3-vector.
+#[inline]
+fn norm3(v: &[f64; 3]) -> f64 {
+    (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt()
+}
+
 /// The local norms of each coupling layer at the conditioner input b_k of an inverse pass
 /// (indexed by layer): ||T_k'(b_k)||_F and ||A_k(b_k)||_F (see
-/// [`LieBijection::inverse_bounds_on_ball`]).
+/// [`LieBijection::inverse_bounds_on_ball`]), and, for a pass along a path, [`PathNorms`].
 #[derive(Clone, Copy, Debug)]
 pub(super) struct LayerNorms {
     pub(super) slopes: [f64; MAX_LIE_LAYERS],
     pub(super) curvatures: [f64; MAX_LIE_LAYERS],
+    pub(super) path: Option<PathNorms>,
+}
+
+/// What an inverse pass along a latent path direction v (the pass's first column) records
+/// (docs/math.md, "Path bounds"): ||v_b|| and ||s_b|| at each layer's input (indexed by layer;
+/// v the column pulled back so far, s = D^2 [v, v] of the layers so far), and at the end
+/// ||S v|| (the speed ||f|| where v = -alpha u) and ||S s||.
+#[derive(Clone, Copy, Debug)]
+pub(super) struct PathNorms {
+    pub(super) tangents: [f64; MAX_LIE_LAYERS],
+    pub(super) seconds: [f64; MAX_LIE_LAYERS],
+    pub(super) speed: f64,
+    pub(super) second: f64,
+}
+
+/// [`LieBijection::inverse_bounds_from_local`]: L and M (the bounds of ||D psi^-1|| and of its
+/// second derivative on the ball) and, with path norms, (rho_t, rho_s), the bounds of how far
+/// the tangent S D Phi^-1 v and the second derivative S D^2 Phi^-1 [v, v] move from their
+/// values at the centre on the latent segment.
+#[derive(Clone, Copy, Debug)]
+pub(super) struct BallBounds {
+    pub(super) lipschitz: f64,
+    pub(super) second: f64,
+    pub(super) path: Option<(f64, f64)>,
 }
 
 /// The least f32 at or above v (+infinity above the f32 range, NaN stays NaN): a slope kept in a
@@ -178,22 +376,75 @@ fn round_up_to_f32(v: f64) -> f32 {
     }
 }
 
+/// The smaller of two upper bounds; NaN where `ball` (the bound that is always computed) is NaN,
+/// so that a non-finite state never certifies; a NaN `path` bound is ignored.
+#[inline]
+fn tighter(ball: f64, path: f64) -> f64 {
+    if path < ball {
+        path
+    } else {
+        ball
+    }
+}
+
 impl LieFlowDs {
     /// The window bounds from the latent start u0 = psi(y), with the local norms of the inverse
-    /// pass from u0 (docs/math.md, "LieFlow flow and window bounds").
+    /// pass from u0 (docs/math.md, "LieFlow flow and window bounds"): the ball bounds (L, M)
+    /// and, where the pass carried the path ([`PathNorms`]), the tighter path bounds, which are
+    /// exact at zero width ("Path bounds"). Each is an upper bound, so the smaller is kept.
     #[inline]
     fn window_of_latent(&self, u0: &Vector6<f64>, local: &LayerNorms, width: f64) -> FlowWindow {
+        if width.is_nan() {
+            // No window: nothing is certified over it.
+            return FlowWindow {
+                radius: f64::NAN,
+                speed: f64::NAN,
+                acceleration: f64::NAN,
+            };
+        }
         let alpha = self.rate;
         let n = u0.norm();
         // 1 - e^{-alpha w}, without cancellation for small widths: the latent segment
-        // [e^{-alpha w} u0, u0] lies in the ball of this radius around u0.
-        let reach = n * -(-alpha * width.max(0.0)).exp_m1();
-        let (l, m) = self.bijection.inverse_bounds_from_local(u0, local, reach);
+        // {lambda u0 : 1 - lambda <= 1 - e^{-alpha w}} lies in the ball of this radius around u0.
+        let shrink = -(-alpha * width.max(0.0)).exp_m1();
+        let reach = n * shrink;
+        // The segment's length in seconds of decay, the integral of e^{-alpha s} over [0, w].
+        let span = shrink / alpha;
+        let bounds = self
+            .bijection
+            .inverse_bounds_from_local(u0, local, reach, span);
+        let (l, m) = (bounds.lipschitz, bounds.second);
         let slack = 1.0 + ROUNDING;
+        // Rounding: the passes compute from u + Phi(0) in floating point, so states and
+        // velocities carry an absolute error as well as a relative one (which the slack
+        // covers), as from a latent error of a few ulps of ||u|| + ||Phi(0)||; the bounds allow
+        // a latent error delta, thousands of times that (next to the attractor, where the motion
+        // itself is tiny, the absolute part is what matters).
+        let delta = 1e-12 * (1.0 + n + norm6(&self.bijection.offset));
+        let far = n + delta;
+        let ball = FlowWindow {
+            radius: l * (reach + delta) * slack,
+            speed: alpha * l * far * slack,
+            acceleration: alpha * alpha * far * (m * far + l) * slack,
+        };
+        let (Some(path), Some((rho_t, rho_s))) = (&local.path, bounds.path) else {
+            return ball;
+        };
+        // With v = -alpha u0, w = lambda u0 and lambda = e^{-alpha s} <= 1:
+        // x'(s) = lambda S D Phi^-1(w) v and
+        // x''(s) = lambda^2 S D^2 Phi^-1(w)[v, v] - alpha lambda S D Phi^-1(w) v; the bounds
+        // hold for every w on the segment. A latent error delta moves -alpha D psi^-1(u) u by
+        // at most alpha (L + M n) delta and psi^-1(u) by L delta.
+        let floor = alpha * (l + m * n) * delta;
+        let speed = (path.speed + rho_t + floor) * slack;
+        let acceleration = (path.second + rho_s + alpha * floor + alpha * speed) * slack;
+        // ||x(s) - y|| <= the path's length, at most the integral of e^{-alpha s} times the
+        // speed bound: speed (1 - e^{-alpha w}) / alpha (speed / alpha for the whole future).
+        let radius = (speed * span + l * delta) * slack;
         FlowWindow {
-            radius: l * reach * slack,
-            speed: alpha * l * n * slack,
-            acceleration: alpha * alpha * n * (m * n + l) * slack,
+            radius: tighter(ball.radius, radius),
+            speed: tighter(ball.speed, speed),
+            acceleration: tighter(ball.acceleration, acceleration),
         }
     }
 
@@ -209,7 +460,9 @@ impl LieFlowDs {
         let decay = (-self.rate * tau).exp();
         let mut columns: [[f64; 6]; 6] =
             std::array::from_fn(|c| std::array::from_fn(|r| decay * j0[(r, c)]));
-        let (xt, _) = self.bijection.inverse_pass(&(y0 * decay), &mut columns);
+        let (xt, _) = self
+            .bijection
+            .inverse_pass(&(y0 * decay), &mut columns, false);
         (xt, Matrix6::from_fn(|r, c| columns[c][r]))
     }
 
@@ -231,15 +484,26 @@ impl LieFlowDs {
         tau: f64,
     ) -> RolloutPoint<6> {
         let mut columns = [std::array::from_fn(|k| -self.rate * u[k])];
-        let (state, local) = self.bijection.inverse_pass(u, &mut columns);
+        let (state, local) = self.bijection.inverse_pass(u, &mut columns, true);
         let mut data = [0.0; ROLLOUT_DATA];
-        let (slopes, curvatures) = data.split_at_mut(LOCAL_LAYERS);
-        for (d, &s) in slopes.iter_mut().zip(&local.slopes) {
-            *d = round_up_to_f32(s);
+        let (slopes, rest) = data.split_at_mut(LOCAL_LAYERS);
+        let (curvatures, rest) = rest.split_at_mut(LOCAL_LAYERS);
+        let (tangents, rest) = rest.split_at_mut(LOCAL_LAYERS);
+        let (seconds, last) = rest.split_at_mut(LOCAL_LAYERS);
+        let path = local.path.as_ref();
+        for (k, (((s, c), t), d)) in slopes
+            .iter_mut()
+            .zip(curvatures.iter_mut())
+            .zip(tangents.iter_mut())
+            .zip(seconds.iter_mut())
+            .enumerate()
+        {
+            *s = round_up_to_f32(local.slopes[k]);
+            *c = round_up_to_f32(local.curvatures[k]);
+            *t = round_up_to_f32(path.map_or(f64::NAN, |p| p.tangents[k]));
+            *d = round_up_to_f32(path.map_or(f64::NAN, |p| p.seconds[k]));
         }
-        for (d, &c) in curvatures.iter_mut().zip(&local.curvatures) {
-            *d = round_up_to_f32(c);
-        }
+        last[0] = round_up_to_f32(path.map_or(f64::NAN, |p| p.second));
         RolloutPoint {
             time: tau,
             state: if tau == 0.0 { origin.state } else { state },
@@ -271,12 +535,14 @@ impl Flow<6> for LieFlowDs {
     /// u(s) = e^{-alpha s} u0, inside the latent ball B(u0, rho), rho = n (1 - e^{-alpha w}); with
     /// (L, M) [`LieBijection::inverse_bounds_on_ball`] of that ball: radius L rho, speed
     /// alpha L n, acceleration alpha^2 n (M n + L) (docs/math.md, "LieFlow flow and window
-    /// bounds"); each raised
-    /// by a relative 1e-9 for rounding. NaN at a non-finite y (so never read as certified).
+    /// bounds"); each the smaller of that and the path bound (the speed ||f(y)|| and the second
+    /// derivative at y plus how far they can move along the segment, "Path bounds"), raised by
+    /// a relative 1e-9 and an absolute floor for rounding. NaN at a non-finite y or width (so
+    /// never read as certified).
     fn window(&self, y: &Vector6<f64>, width: f64) -> FlowWindow {
         let u0 = self.bijection.forward(y);
-        let mut columns = [];
-        let (_, local) = self.bijection.inverse_pass(&u0, &mut columns);
+        let mut columns = [std::array::from_fn(|k| -self.rate * u0[k])];
+        let (_, local) = self.bijection.inverse_pass(&u0, &mut columns, true);
         self.window_of_latent(&u0, &local, width)
     }
 
@@ -323,19 +589,35 @@ impl Flow<6> for LieFlowDs {
         width: f64,
     ) -> FlowWindow {
         // Layers past the point's data: their global bounds G_k >= ||T_k'(b)||_F and
-        // K_k >= ||A_k(b)||_F.
+        // K_k >= ||A_k(b)||_F, and no path bounds (the point keeps no path norms for them).
         let mut local = LayerNorms {
             slopes: [0.0; MAX_LIE_LAYERS],
             curvatures: [0.0; MAX_LIE_LAYERS],
+            path: None,
         };
+        let data = |block: usize, k: usize| f64::from(point.data[block * LOCAL_LAYERS + k]);
         for (k, layer) in self.bijection.layers.iter().enumerate() {
             if k < LOCAL_LAYERS {
-                local.slopes[k] = f64::from(point.data[k]);
-                local.curvatures[k] = f64::from(point.data[LOCAL_LAYERS + k]);
+                local.slopes[k] = data(0, k);
+                local.curvatures[k] = data(1, k);
             } else {
                 local.slopes[k] = layer.slope_bound;
                 local.curvatures[k] = layer.bend_bound;
             }
+        }
+        let layers = self.bijection.layers.len();
+        if layers <= LOCAL_LAYERS {
+            let mut path = PathNorms {
+                tangents: [0.0; MAX_LIE_LAYERS],
+                seconds: [0.0; MAX_LIE_LAYERS],
+                speed: point.velocity.norm(),
+                second: data(4, 0),
+            };
+            for k in 0..layers {
+                path.tangents[k] = data(2, k);
+                path.seconds[k] = data(3, k);
+            }
+            local.path = Some(path);
         }
         self.window_of_latent(&self.latent_at(origin, point.time), &local, width)
     }
@@ -363,6 +645,11 @@ impl Flow<6> for LieFlowDs {
     /// bound of ||D psi^-1|| on that ball (docs/math.md, "LieFlow flow and window bounds").
     fn rollout_future_radius(&self, origin: &RolloutOrigin<6>, point: &RolloutPoint<6>) -> f64 {
         self.rollout_window(origin, point, f64::INFINITY).radius
+    }
+
+    /// A point is an inverse pass (one sin_cos per feature per layer).
+    fn costly_points(&self) -> bool {
+        true
     }
 
     /// psi(x) once (the origin), then one inverse pass per sample.
@@ -403,5 +690,21 @@ impl Flow<6> for LieFlowDs {
                 return;
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::tighter;
+
+    /// The smaller bound wins, but a NaN ball bound (a non-finite state) is never replaced by a
+    /// finite path bound, and a NaN path bound never replaces the ball's.
+    #[test]
+    fn tighter_keeps_nan_ball_bounds() {
+        assert_eq!(tighter(2.0, 1.0), 1.0);
+        assert_eq!(tighter(1.0, 2.0), 1.0);
+        assert!(tighter(f64::NAN, 1.0).is_nan());
+        assert_eq!(tighter(1.0, f64::NAN), 1.0);
+        assert_eq!(tighter(f64::INFINITY, 3.0), 3.0);
     }
 }

@@ -174,7 +174,7 @@ fn rollout_points_agree_with_the_plain_flow() {
     let (mut worst_window, mut worst_sensitivity) = (0.0f64, 0.0f64);
     let mut deep = random_parameters(510);
     deep.layers.extend(random_parameters(511).layers);
-    assert!(deep.layers.len() > ds_models::ROLLOUT_DATA / 2);
+    assert!(deep.layers.len() > (ds_models::ROLLOUT_DATA - 1) / 4);
     for seed in 0..5 {
         let ds = LieFlowDs::new(if seed == 4 {
             deep.clone()
@@ -297,4 +297,121 @@ fn rollout_lyapunov_and_future_radius_hold() {
         }
     }
     assert!(ratio > 0.05, "the radius is never close: {ratio}");
+}
+
+/// Near the attractor the motion is tiny and the rounding of the inverse pass (an absolute
+/// error of a few ulps of u0 + Phi(0)) is not small against it: the window bounds' absolute
+/// rounding floor keeps them above the sampled motion there, and a NaN width certifies nothing.
+#[test]
+fn window_bounds_hold_next_to_the_attractor() {
+    let mut rng = SmallRng::seed_from_u64(23);
+    for seed in 0..4 {
+        let parameters = random_parameters(1 + seed);
+        let attractor = Vector6::from_iterator(parameters.attractor.iter().copied());
+        let ds = LieFlowDs::new(parameters).unwrap();
+        for _ in 0..50 {
+            let offset = Vector6::from_fn(|_, _| rng.random_range(-1.0..1.0));
+            let y = attractor + offset * 10f64.powf(rng.random_range(-12.0..-8.0));
+            let width = ds.time_scale() * 10f64.powf(rng.random_range(-4.0..0.0));
+            let w = ds.window(&y, width);
+            for k in 0..=50 {
+                let z = Flow::flow(&ds, &y, width * k as f64 / 50.0);
+                let (f, j) = ds.velocity_and_jacobian(&z);
+                assert!(
+                    (z - y).norm() <= w.radius,
+                    "radius {} > {}",
+                    (z - y).norm(),
+                    w.radius
+                );
+                assert!(f.norm() <= w.speed, "speed {} > {}", f.norm(), w.speed);
+                let a = (j * f).norm();
+                assert!(a <= w.acceleration, "acceleration {a} > {}", w.acceleration);
+            }
+        }
+        let nan = ds.window(&attractor, f64::NAN);
+        assert!(nan.radius.is_nan() && nan.speed.is_nan() && nan.acceleration.is_nan());
+    }
+}
+
+/// The committed CLFD skill weights (`fixtures/models/lieflow_<skill>.json`), whose bounds are
+/// far looser than the random weights' (L_inv 36 to 81).
+fn trained(skill: &str) -> LieFlowDs {
+    let path = format!(
+        "{}/../../fixtures/models/lieflow_{skill}.json",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    let file: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+    LieFlowDs::new(serde_json::from_value(file["lieflow"].clone()).unwrap()).unwrap()
+}
+
+/// The window bounds on the trained weights (docs/math.md, "Path bounds"): at rollout points of
+/// chart states up to 40 cm and 1 rad from the goal, over widths from 0.002 to 4 time scales,
+/// the radius, speed and acceleration hold at 200 points of each window; at the shortest widths
+/// the speed bound is within 25% of the speed at the window's start (the path bounds are exact
+/// at zero width), where the ball bounds alone were up to 20 times it.
+#[test]
+fn window_bounds_hold_on_the_trained_skills() {
+    let mut rng = SmallRng::seed_from_u64(27);
+    for skill in ["pouring", "bottle2shelf", "platestandingtolying", "openbox"] {
+        let ds = trained(skill);
+        let mut worst_short_speed = f64::INFINITY;
+        for _ in 0..40 {
+            let x = Vector6::from_fn(|k, _| {
+                if k < 3 {
+                    rng.random_range(-0.4..0.4)
+                } else {
+                    rng.random_range(-1.0..1.0)
+                }
+            });
+            let origin = ds.rollout_origin(&x, false);
+            let start = ds.rollout_point(&origin, &unused_point(&x), 0.0);
+            let p = ds.rollout_point(&origin, &start, rng.random_range(0.0..10.0));
+            let short = rng.random_bool(0.5);
+            let width = ds.time_scale()
+                * if short {
+                    rng.random_range(0.002..0.01)
+                } else {
+                    rng.random_range(0.01..4.0)
+                };
+            let w = ds.rollout_window(&origin, &p, width);
+            // The plain window at the state agrees (to the rounding of psi(phi_tau x) and of
+            // the kept norms to single precision).
+            let plain = ds.window(&p.state, width);
+            for (a, b) in [
+                (w.radius, plain.radius),
+                (w.speed, plain.speed),
+                (w.acceleration, plain.acceleration),
+            ] {
+                assert!((a - b).abs() <= 1e-6 * b.abs(), "{skill}: {a} vs {b}");
+            }
+            for k in 0..=200 {
+                let s = width * k as f64 / 200.0;
+                let z = Flow::flow(&ds, &p.state, s);
+                let (f, j) = ds.velocity_and_jacobian(&z);
+                let r = (z - p.state).norm();
+                assert!(r <= w.radius + 1e-13, "{skill}: radius {r} > {}", w.radius);
+                assert!(
+                    f.norm() <= w.speed,
+                    "{skill}: speed {} > {}",
+                    f.norm(),
+                    w.speed
+                );
+                let a = (j * f).norm();
+                assert!(
+                    a <= w.acceleration,
+                    "{skill}: acceleration {a} > {}",
+                    w.acceleration
+                );
+            }
+            if short && p.velocity.norm() > 1e-3 {
+                worst_short_speed = worst_short_speed.min(p.velocity.norm() / w.speed);
+            }
+        }
+        assert!(
+            worst_short_speed.is_finite() && worst_short_speed > 0.8,
+            "{skill}: the speed bound is {} times the speed at short widths",
+            1.0 / worst_short_speed
+        );
+    }
 }
