@@ -19,6 +19,10 @@ pub const MAX_GRID_INTERVALS: usize = 1 << 20;
 /// The early stop (with the h_eta cap) is checked at every this many grid points.
 const STOP_CHECK: usize = 4;
 
+/// The most grid points the first pass keeps for the second where rollout points are costly
+/// (`Flow::costly_points`); longer grids compute them again.
+const KEPT_POINTS: usize = 128;
+
 /// The largest refinement budget accepted (`max_refinements`).
 pub const MAX_REFINEMENTS: usize = 1 << 24;
 
@@ -505,19 +509,58 @@ impl<D, S> ClosedFormValue<D, S> {
                     floor >= cap || floor > best + tie
                 };
             // Pass 1: the smallest h on the grid, an attained value, so that pass 2 certifies
-            // against (and skips brackets far above) a level close to V from the start.
-            self.ds.sample_flow(x, dt, n + 1, &mut |k, y| {
-                search.attained(self.safety.value(&motion.relative(y, k as f64 * dt)));
-                if stop_early && k % STOP_CHECK == 0 && beyond(k as f64 * dt, y, None, search.best)
-                {
-                    return ControlFlow::Break(());
-                }
-                ControlFlow::Continue(())
-            });
+            // against (and skips brackets far above) a level close to V from the start. Where
+            // a rollout point is costly (a network pass) and the grid is short, pass 1 keeps its
+            // points, and pass 2 reads them instead of computing them again; the points are the
+            // same either way (`Flow::sample_rollout`).
+            let mut kept: Option<[RolloutPoint<N>; KEPT_POINTS]> =
+                if self.ds.costly_points() && n < KEPT_POINTS {
+                    Some([initial; KEPT_POINTS])
+                } else {
+                    None
+                };
+            // The grid points pass 1 kept (0..filled, in order; fewer than n + 1 where its
+            // early stop fired).
+            let mut filled = 0;
+            if let Some(kept) = kept.as_mut() {
+                self.ds.sample_rollout(&origin, dt, n + 1, &mut |k, point| {
+                    match kept.get_mut(k) {
+                        Some(slot) if k == filled => {
+                            *slot = *point;
+                            filled += 1;
+                        }
+                        // Not the next grid point (a `sample_rollout` that broke its
+                        // contract): keep nothing more; pass 2 computes the rest.
+                        _ => return ControlFlow::Break(()),
+                    }
+                    search.attained(
+                        self.safety
+                            .value(&motion.relative(&point.state, point.time)),
+                    );
+                    if stop_early
+                        && k.is_multiple_of(STOP_CHECK)
+                        && beyond(point.time, &point.state, Some(point), search.best)
+                    {
+                        return ControlFlow::Break(());
+                    }
+                    ControlFlow::Continue(())
+                });
+            } else {
+                self.ds.sample_flow(x, dt, n + 1, &mut |k, y| {
+                    search.attained(self.safety.value(&motion.relative(y, k as f64 * dt)));
+                    if stop_early
+                        && k.is_multiple_of(STOP_CHECK)
+                        && beyond(k as f64 * dt, y, None, search.best)
+                    {
+                        return ControlFlow::Break(());
+                    }
+                    ControlFlow::Continue(())
+                });
+            }
             let mut previous = start;
             let mut fault = None;
             let mut stopped = false;
-            self.ds.sample_rollout(&origin, dt, n + 1, &mut |k, point| {
+            let mut visit = |k: usize, point: &RolloutPoint<N>| {
                 if k == 0 {
                     return ControlFlow::Continue(());
                 }
@@ -537,14 +580,39 @@ impl<D, S> ClosedFormValue<D, S> {
                 }
                 previous = probe;
                 if stop_early
-                    && k % STOP_CHECK == 0
+                    && k.is_multiple_of(STOP_CHECK)
                     && beyond(point.time, &point.state, Some(point), search.best)
                 {
                     stopped = true;
                     return ControlFlow::Break(());
                 }
                 ControlFlow::Continue(())
-            });
+            };
+            match &kept {
+                // Pass 2 stops at pass 1's last point at the latest: its best is no higher than
+                // pass 1's there, so the same check stops it.
+                Some(kept) => {
+                    let mut done = false;
+                    for (k, point) in kept.iter().enumerate().take(filled) {
+                        if visit(k, point).is_break() {
+                            done = true;
+                            break;
+                        }
+                    }
+                    // Past the kept points (never, by the argument above, but the rest of the
+                    // grid must be examined all the same) the points are computed.
+                    if !done {
+                        let hint = filled.checked_sub(1).map_or(initial, |last| kept[last]);
+                        for k in filled..=n {
+                            let point = self.ds.rollout_point(&origin, &hint, k as f64 * dt);
+                            if visit(k, &point).is_break() {
+                                break;
+                            }
+                        }
+                    }
+                }
+                None => self.ds.sample_rollout(&origin, dt, n + 1, &mut visit),
+            }
             if let Some(e) = fault {
                 return Err(e);
             }
