@@ -2,15 +2,87 @@
 //! (issue 14): V + grad V of the exact closed form on a random LieFlow DS of 8 coupling layers of
 //! 16 features, a 5 cm ball on the nominal end-effector path read through
 //! `reach_value::ChartSafety`, and the projection, at N = 6 (the goal chart), at 16 states around
-//! the nominal start.
+//! the nominal start. Also the same tick on the committed CLFD skills (`fixtures/models/
+//! lieflow_<skill>.json`, the weights of Table II): the nominal rollout from a chart state 25 cm
+//! and 0.58 rad from the goal, a 5 cm ball 10 cm along it, 32 ticks at the rollout's points
+//! every 0.1 s (before, at and past the ball).
 #![allow(missing_docs, clippy::unwrap_used)]
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use nalgebra::Vector6;
+use ds_models::lieflow::LieFlowParameters;
+use ds_models::{Flow, LieFlowDs};
+use geometry::Ball;
+use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion, Vector3, Vector6};
 use rand::{rngs::SmallRng, Rng, SeedableRng};
-use reach_value::{ClosedFormSettings, ClosedFormValue};
+use reach_value::{ChartSafety, ClosedFormSettings, ClosedFormValue, ValueFunction};
 use safety_qp::{BarrierFilter, BarrierSettings, FilterStatus, SafetyFilter};
 use std::hint::black_box;
+
+/// The fields of a committed skill file that the bench reads.
+#[derive(serde::Deserialize)]
+struct SkillFile {
+    goal_translation: [f64; 3],
+    goal_quaternion_wxyz: [f64; 4],
+    lieflow: LieFlowParameters,
+}
+
+/// The committed skill's goal pose and DS.
+fn skill(name: &str) -> (Isometry3<f64>, LieFlowDs) {
+    let path = format!(
+        "{}/../../fixtures/models/lieflow_{name}.json",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    let file: SkillFile = serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+    let [w, i, j, k] = file.goal_quaternion_wxyz;
+    let goal = Isometry3::from_parts(
+        Translation3::from(Vector3::from(file.goal_translation)),
+        UnitQuaternion::from_quaternion(Quaternion::new(w, i, j, k)),
+    );
+    (goal, LieFlowDs::new(file.lieflow).unwrap())
+}
+
+/// One filter tick per state of the nominal rollout past a ball on the trained skill.
+fn trained(c: &mut Criterion, name: &str) {
+    let (goal, ds) = skill(name);
+    let start = Vector6::new(0.2, -0.1, 0.12, 0.4, -0.3, 0.3);
+    let at = |x: &Vector6<f64>| se3::chart_position(&goal, x);
+    let p0 = at(&start);
+    let centre = (0..=4000)
+        .map(|k| at(&Flow::flow(&ds, &start, k as f64 * 0.01)))
+        .find(|p| (p - p0).norm() >= 0.1)
+        .unwrap();
+    let chart = ChartSafety::new(goal, Ball::new(centre, 0.05).unwrap()).unwrap();
+    let value = ClosedFormValue::new(&ds, chart, ClosedFormSettings::default()).unwrap();
+    let states: Vec<Vector6<f64>> = (0..32)
+        .map(|k| Flow::flow(&ds, &start, 0.1 * k as f64))
+        .collect();
+    let unsafe_count = states
+        .iter()
+        .filter(|x| value.evaluate(x).unwrap().value < 0.0)
+        .count();
+    let filter = BarrierFilter::new(vec![value], BarrierSettings::default()).unwrap();
+    let corrected = states
+        .iter()
+        .filter(|x| filter.filter(x).unwrap().status != FilterStatus::Passthrough)
+        .count();
+    eprintln!("se3 {name}: {unsafe_count} of 32 states unsafe, {corrected} ticks corrected");
+    let mut i = 0;
+    c.bench_function(
+        &format!("se3 trained {name}: V + grad V + BarrierFilter tick (N = 6)"),
+        |b| {
+            b.iter(|| {
+                i = (i + 1) % states.len();
+                black_box(filter.filter(black_box(&states[i])).unwrap())
+            })
+        },
+    );
+}
+
+fn trained_skills(c: &mut Criterion) {
+    for name in ["pouring", "bottle2shelf", "platestandingtolying"] {
+        trained(c, name);
+    }
+}
 
 /// The scene of reach-value's SE(3) integration tests.
 #[path = "../../reach-value/tests/it/se3_scene.rs"]
@@ -51,5 +123,5 @@ fn bench(c: &mut Criterion) {
     );
 }
 
-criterion_group!(benches, bench);
+criterion_group!(benches, bench, trained_skills);
 criterion_main!(benches);
