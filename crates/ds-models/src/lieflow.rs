@@ -80,39 +80,52 @@ struct Layer {
     /// K = sum ||w_j|| ||omega_j||^2, the Lipschitz constant of T' (and the bound of ||D^2 t||).
     bend_bound: f64,
     /// The features by coordinate, for the inverse pass's vectorised loops.
-    columns: FeatureColumns,
+    columns: Box<FeatureColumns>,
     /// J = sum ||w_j|| ||omega_j||^3, the Lipschitz constant of b -> sum_j w_j cos(omega_j . b +
     /// beta_j) omega_j omega_j^T in the tensor Frobenius norm.
     twist_bound: f64,
 }
 
-/// A layer's features by coordinate (a structure of arrays, each indexed by feature j), so that
-/// the inverse pass's sums over features run over contiguous memory and vectorise.
+/// A layer's features by coordinate (a structure of arrays, each indexed by feature j and
+/// padded with zero features up to a multiple of four), so that the inverse pass's sums over
+/// features run over contiguous memory without a tail and vectorise. A zero feature (omega = 0,
+/// beta = 0, w = 0) adds nothing to t, T', A or A[v, v].
 #[derive(Clone, Debug)]
 struct FeatureColumns {
+    /// The feature count rounded up to a multiple of four (at most [`MAX_LIE_FEATURES`]).
+    padded: usize,
     /// omega_j's three entries.
-    omega: [Vec<f64>; 3],
+    omega: [[f64; MAX_LIE_FEATURES]; 3],
+    /// beta_j.
+    phase: [f64; MAX_LIE_FEATURES],
     /// w_j's three entries.
-    weight: [Vec<f64>; 3],
+    weight: [[f64; MAX_LIE_FEATURES]; 3],
     /// The entries (xx, yy, zz, xy, xz, yz) of omega_j omega_j^T.
-    outer: [Vec<f64>; 6],
+    outer: [[f64; MAX_LIE_FEATURES]; 6],
 }
 
 impl FeatureColumns {
-    fn new(frequencies: &[[f64; 3]], weights: &[[f64; 3]]) -> Self {
-        let outer_entry = |a: usize, b: usize| frequencies.iter().map(|o| o[a] * o[b]).collect();
-        Self {
-            omega: std::array::from_fn(|c| frequencies.iter().map(|o| o[c]).collect()),
-            weight: std::array::from_fn(|r| weights.iter().map(|w| w[r]).collect()),
-            outer: [
-                outer_entry(0, 0),
-                outer_entry(1, 1),
-                outer_entry(2, 2),
-                outer_entry(0, 1),
-                outer_entry(0, 2),
-                outer_entry(1, 2),
-            ],
+    /// From at most [`MAX_LIE_FEATURES`] features.
+    fn new(frequencies: &[[f64; 3]], phases: &[f64], weights: &[[f64; 3]]) -> Box<Self> {
+        let mut out = Box::new(Self {
+            padded: frequencies.len().div_ceil(4) * 4,
+            omega: [[0.0; MAX_LIE_FEATURES]; 3],
+            phase: [0.0; MAX_LIE_FEATURES],
+            weight: [[0.0; MAX_LIE_FEATURES]; 3],
+            outer: [[0.0; MAX_LIE_FEATURES]; 6],
+        });
+        const PAIRS: [(usize, usize); 6] = [(0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2)];
+        for (j, ((o, &be), w)) in frequencies.iter().zip(phases).zip(weights).enumerate() {
+            for c in 0..3 {
+                out.omega[c][j] = o[c];
+                out.weight[c][j] = w[c];
+            }
+            out.phase[j] = be;
+            for (e, &(a, b)) in PAIRS.iter().enumerate() {
+                out.outer[e][j] = o[a] * o[b];
+            }
         }
+        out
     }
 }
 
@@ -318,7 +331,7 @@ impl LieBijection {
                 .map(|(w, om)| norm3(w) * norm3(om).powi(3))
                 .sum::<f64>();
             finite("coupling twist bound", twist_bound)?;
-            let columns = FeatureColumns::new(&frequencies, &weights);
+            let columns = FeatureColumns::new(&frequencies, &l.phases, &weights);
             layers.push(Layer {
                 mixing,
                 frequencies,

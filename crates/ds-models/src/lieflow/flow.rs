@@ -143,8 +143,6 @@ impl LieBijection {
         // Per-feature scratch, reused by every layer (each reads only the entries it wrote).
         let mut args = [0.0; MAX_LIE_FEATURES];
         let (mut sines, mut cosines) = ([0.0; MAX_LIE_FEATURES], [0.0; MAX_LIE_FEATURES]);
-        let (mut weighted_cos, mut weighted_sin) =
-            ([0.0; MAX_LIE_FEATURES], [0.0; MAX_LIE_FEATURES]);
         let mut cos_dv2 = [0.0; MAX_LIE_FEATURES];
         for (k, layer) in self.layers.iter().enumerate().rev() {
             let b = [z[3], z[4], z[5]];
@@ -162,55 +160,50 @@ impl LieBijection {
             let mut tensor = [[0.0; 6]; 3];
             // A(b)[v_b, v_b] = sum_j w_j cos(omega_j . b + beta_j) (omega_j . v_b)^2.
             let mut bent = [0.0; 3];
-            let features = layer.phases.len().min(MAX_LIE_FEATURES);
-            let soa = &layer.columns;
+            let soa = &*layer.columns;
+            let m = soa.padded.min(MAX_LIE_FEATURES);
             let [o0, o1, o2] = &soa.omega;
-            let (o0, o1, o2) = (&o0[..features], &o1[..features], &o2[..features]);
-            for ((((arg, a), b1), b2), &be) in args[..features]
-                .iter_mut()
-                .zip(o0)
-                .zip(o1)
-                .zip(o2)
-                .zip(&layer.phases)
-            {
-                *arg = b[0] * a + b[1] * b1 + b[2] * b2 + be;
+            for i in 0..m {
+                args[i] = b[0] * o0[i] + b[1] * o1[i] + b[2] * o2[i] + soa.phase[i];
             }
-            sin_cos_block(&args, features, &mut sines, &mut cosines);
-            let (sines, cosines) = (&sines[..features], &cosines[..features]);
+            sin_cos_block(&args, m, &mut sines, &mut cosines);
             if along {
-                for ((((d, a), b1), b2), &cos) in cos_dv2[..features]
-                    .iter_mut()
-                    .zip(o0)
-                    .zip(o1)
-                    .zip(o2)
-                    .zip(cosines)
-                {
-                    let dv = vb[0] * a + vb[1] * b1 + vb[2] * b2;
-                    *d = cos * dv * dv;
+                for i in 0..m {
+                    let dv = vb[0] * o0[i] + vb[1] * o1[i] + vb[2] * o2[i];
+                    cos_dv2[i] = cosines[i] * dv * dv;
                 }
             }
             for r in 0..3 {
-                let w = &soa.weight[r][..features];
-                for ((((wc, ws), &wj), &sin), &cos) in weighted_cos[..features]
-                    .iter_mut()
-                    .zip(&mut weighted_sin[..features])
-                    .zip(w)
-                    .zip(sines)
-                    .zip(cosines)
-                {
-                    *wc = wj * cos;
-                    *ws = wj * sin;
+                let w = &soa.weight[r];
+                // Two features at a time, eleven sums in two lanes each: the shift's
+                // sum w cos, A[v_b, v_b]'s sum w cos (omega . v_b)^2, T's three
+                // sum w sin omega_c and A's six sum w cos omega omega^T entries.
+                let mut sums = [[0.0f64; 2]; 11];
+                for pair in 0..m / 2 {
+                    for lane in 0..2 {
+                        let i = 2 * pair + lane;
+                        let wc = w[i] * cosines[i];
+                        let ws = w[i] * sines[i];
+                        sums[0][lane] += wc;
+                        sums[1][lane] += w[i] * cos_dv2[i];
+                        for c in 0..3 {
+                            sums[2 + c][lane] += ws * soa.omega[c][i];
+                        }
+                        for e in 0..6 {
+                            sums[5 + e][lane] += wc * soa.outer[e][i];
+                        }
+                    }
                 }
-                let (wc, ws) = (&weighted_cos[..features], &weighted_sin[..features]);
-                t[r] += lane_sum(wc);
+                let total = |q: usize| sums[q][0] + sums[q][1];
+                t[r] += total(0);
                 if along {
-                    bent[r] = dot(w, &cos_dv2[..features]);
+                    bent[r] = total(1);
                 }
-                for (entry, om) in tp[r].iter_mut().zip(&soa.omega) {
-                    *entry -= dot(ws, &om[..features]);
+                for (c, entry) in tp[r].iter_mut().enumerate() {
+                    *entry -= total(2 + c);
                 }
-                for (entry, outer) in tensor[r].iter_mut().zip(&soa.outer) {
-                    *entry = dot(wc, &outer[..features]);
+                for (e, entry) in tensor[r].iter_mut().enumerate() {
+                    *entry = total(5 + e);
                 }
             }
             local.slopes[k] = tp.iter().flatten().map(|v| v * v).sum::<f64>().sqrt();
@@ -284,39 +277,6 @@ impl super::Layer {
             self.bend_bound * r
         }
     }
-}
-
-/// sum_j a_j b_j in four interleaved partial sums, so that it vectorises.
-#[inline(always)]
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    let mut lanes = [0.0f64; 4];
-    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
-    let tail: f64 = ca
-        .remainder()
-        .iter()
-        .zip(cb.remainder())
-        .map(|(x, y)| x * y)
-        .sum();
-    for (x, y) in ca.zip(cb) {
-        for i in 0..4 {
-            lanes[i] += x[i] * y[i];
-        }
-    }
-    (lanes[0] + lanes[1]) + (lanes[2] + lanes[3]) + tail
-}
-
-/// sum_j a_j in four interleaved partial sums.
-#[inline(always)]
-fn lane_sum(a: &[f64]) -> f64 {
-    let mut lanes = [0.0f64; 4];
-    let chunks = a.chunks_exact(4);
-    let tail: f64 = chunks.remainder().iter().sum();
-    for x in chunks {
-        for i in 0..4 {
-            lanes[i] += x[i];
-        }
-    }
-    (lanes[0] + lanes[1]) + (lanes[2] + lanes[3]) + tail
 }
 
 /// The Euclidean norm of a 6-vector.

@@ -299,6 +299,30 @@ fn rollout_lyapunov_and_future_radius_hold() {
     assert!(ratio > 0.05, "the radius is never close: {ratio}");
 }
 
+/// The inverse pass pads each layer's features to a multiple of four: layers of 1, 5, 63 and 64
+/// features (the most) give the states and velocities of the plain inverse and forward passes.
+#[test]
+fn rollout_points_agree_at_every_feature_count() {
+    let mut rng = SmallRng::seed_from_u64(26);
+    let mut parameters = random_parameters(520);
+    for (layer, f) in parameters.layers.iter_mut().zip([1usize, 5, 63, 64, 2, 7]) {
+        layer.frequencies = (0..3 * f).map(|_| rng.random_range(-2.0..2.0)).collect();
+        layer.phases = (0..f).map(|_| rng.random_range(0.0..6.3)).collect();
+        layer.weights = (0..3 * f).map(|_| rng.random_range(-0.01..0.01)).collect();
+    }
+    let ds = LieFlowDs::new(parameters).unwrap();
+    for _ in 0..40 {
+        let x = state(&mut rng);
+        let origin = ds.rollout_origin(&x, false);
+        let start = ds.rollout_point(&origin, &unused_point(&x), 0.0);
+        let tau = rng.random_range(0.0..5.0);
+        let p = ds.rollout_point(&origin, &start, tau);
+        let y = Flow::flow(&ds, &x, tau);
+        assert!((p.state - y).norm() < 1e-12, "{}", (p.state - y).norm());
+        assert!((p.velocity - ds.velocity(&y)).norm() < 1e-12 * (1.0 + p.velocity.norm()));
+    }
+}
+
 /// Near the attractor the motion is tiny and the rounding of the inverse pass (an absolute
 /// error of a few ulps of u0 + Phi(0)) is not small against it: the window bounds' absolute
 /// rounding floor keeps them above the sampled motion there, and a NaN width certifies nothing.
