@@ -89,7 +89,7 @@ struct Layer {
 /// A layer's features by coordinate (a structure of arrays, each indexed by feature j and
 /// padded with zero features up to a multiple of four), so that the inverse pass's sums over
 /// features run over contiguous memory without a tail and vectorise. A zero feature (omega = 0,
-/// beta = 0, w = 0) adds nothing to t, T', A or A[v, v].
+/// beta = 0, w = 0) adds nothing to t, T', A, A[v, v] or the bound of ||A||_F.
 #[derive(Clone, Debug)]
 struct FeatureColumns {
     /// The feature count rounded up to a multiple of four (at most [`MAX_LIE_FEATURES`]).
@@ -100,8 +100,8 @@ struct FeatureColumns {
     phase: [f64; MAX_LIE_FEATURES],
     /// w_j's three entries.
     weight: [[f64; MAX_LIE_FEATURES]; 3],
-    /// The entries (xx, yy, zz, xy, xz, yz) of omega_j omega_j^T.
-    outer: [[f64; MAX_LIE_FEATURES]; 6],
+    /// ||omega_j||^2.
+    omega_squared: [f64; MAX_LIE_FEATURES],
 }
 
 impl FeatureColumns {
@@ -112,18 +112,15 @@ impl FeatureColumns {
             omega: [[0.0; MAX_LIE_FEATURES]; 3],
             phase: [0.0; MAX_LIE_FEATURES],
             weight: [[0.0; MAX_LIE_FEATURES]; 3],
-            outer: [[0.0; MAX_LIE_FEATURES]; 6],
+            omega_squared: [0.0; MAX_LIE_FEATURES],
         });
-        const PAIRS: [(usize, usize); 6] = [(0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2)];
         for (j, ((o, &be), w)) in frequencies.iter().zip(phases).zip(weights).enumerate() {
             for c in 0..3 {
                 out.omega[c][j] = o[c];
                 out.weight[c][j] = w[c];
             }
             out.phase[j] = be;
-            for (e, &(a, b)) in PAIRS.iter().enumerate() {
-                out.outer[e][j] = o[a] * o[b];
-            }
+            out.omega_squared[j] = o[0] * o[0] + o[1] * o[1] + o[2] * o[2];
         }
         out
     }

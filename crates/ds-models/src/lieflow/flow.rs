@@ -113,8 +113,9 @@ impl LieBijection {
 
     /// One inverse pass from the latent point `u`: psi^-1(u), each column v of `columns`
     /// replaced by its pull-back S J_Phi^-1 v there (J_psi(psi^-1(u))^-1 v), and
-    /// ||T_k'(b_k)||_F and ||A_k(b_k)||_F of every layer k at its conditioner input b_k (indexed
-    /// by layer). With `along`, the first column is the path's direction v and the pass also
+    /// ||T_k'(b_k)||_F and a bound of ||A_k(b_k)||_F,
+    /// kappa_k = sqrt(sum_r (sum_j |w_jr cos_j| ||omega_j||^2)^2), of every layer k at its
+    /// conditioner input b_k (indexed by layer). With `along`, the first column is the path's direction v and the pass also
     /// carries the path's second derivative D^2 Phi^-1 [v, v] ([`PathNorms`]). Each layer
     /// evaluates one sin_cos per feature and T_k'(b_k) once, for the shift, the slope and every
     /// column (docs/math.md, "LieFlow flow and window bounds").
@@ -157,7 +158,7 @@ impl LieBijection {
                 *tr = b[0] * c[0] + b[1] * c[1] + b[2] * c[2];
             }
             let mut tp = layer.linear;
-            let mut tensor = [[0.0; 6]; 3];
+            let mut tensor_rows = [0.0; 3];
             // A(b)[v_b, v_b] = sum_j w_j cos(omega_j . b + beta_j) (omega_j . v_b)^2.
             let mut bent = [0.0; 3];
             let soa = &*layer.columns;
@@ -175,10 +176,11 @@ impl LieBijection {
             }
             for r in 0..3 {
                 let w = &soa.weight[r];
-                // Two features at a time, eleven sums in two lanes each: the shift's
-                // sum w cos, A[v_b, v_b]'s sum w cos (omega . v_b)^2, T's three
-                // sum w sin omega_c and A's six sum w cos omega omega^T entries.
-                let mut sums = [[0.0f64; 2]; 11];
+                // Two features at a time, six sums in two lanes each: the shift's sum w cos,
+                // A[v_b, v_b]'s sum w cos (omega . v_b)^2, T's three sum w sin omega_c and
+                // sum |w cos| ||omega||^2 >= ||A_r||_F (A_r = sum w cos omega omega^T, row r of
+                // the tensor; by the triangle inequality, ||omega omega^T||_F = ||omega||^2).
+                let mut sums = [[0.0f64; 2]; 6];
                 for pair in 0..m / 2 {
                     for lane in 0..2 {
                         let i = 2 * pair + lane;
@@ -189,9 +191,7 @@ impl LieBijection {
                         for c in 0..3 {
                             sums[2 + c][lane] += ws * soa.omega[c][i];
                         }
-                        for e in 0..6 {
-                            sums[5 + e][lane] += wc * soa.outer[e][i];
-                        }
+                        sums[5][lane] += wc.abs() * soa.omega_squared[i];
                     }
                 }
                 let total = |q: usize| sums[q][0] + sums[q][1];
@@ -202,22 +202,12 @@ impl LieBijection {
                 for (c, entry) in tp[r].iter_mut().enumerate() {
                     *entry -= total(2 + c);
                 }
-                for (e, entry) in tensor[r].iter_mut().enumerate() {
-                    *entry = total(5 + e);
-                }
+                tensor_rows[r] = total(5);
             }
             local.slopes[k] = tp.iter().flatten().map(|v| v * v).sum::<f64>().sqrt();
             // ||A(b)||_F: the off-diagonal entries (xy, xz, yz) count twice.
-            local.curvatures[k] = tensor
-                .iter()
-                .map(|a| {
-                    a[0] * a[0]
-                        + a[1] * a[1]
-                        + a[2] * a[2]
-                        + 2.0 * (a[3] * a[3] + a[4] * a[4] + a[5] * a[5])
-                })
-                .sum::<f64>()
-                .sqrt();
+            // A bound of ||A(b)||_F = sqrt(sum_r ||A_r||_F^2).
+            local.curvatures[k] = norm3(&tensor_rows);
             for i in 0..3 {
                 z[i] -= t[i];
             }
@@ -264,7 +254,7 @@ impl LieBijection {
 }
 
 impl super::Layer {
-    /// A bound of ||T'(b) - T'(b_c)||_F for ||b - b_c|| <= r, given kappa = ||A(b_c)||_F: the
+    /// A bound of ||T'(b) - T'(b_c)||_F for ||b - b_c|| <= r, given kappa >= ||A(b_c)||_F: the
     /// derivative of T' in a direction d is the contraction A(b)[d], of norm at most
     /// ||A(b)||_F ||d|| <= (kappa + J ||b - b_c||) ||d||, so integrating along the segment gives
     /// kappa r + J r^2 / 2; never above K r (docs/math.md, "LieFlow flow and window bounds").
@@ -292,7 +282,7 @@ fn norm3(v: &[f64; 3]) -> f64 {
 }
 
 /// The local norms of each coupling layer at the conditioner input b_k of an inverse pass
-/// (indexed by layer): ||T_k'(b_k)||_F and ||A_k(b_k)||_F (see
+/// (indexed by layer): ||T_k'(b_k)||_F and a bound kappa_k >= ||A_k(b_k)||_F (see
 /// [`LieBijection::inverse_bounds_on_ball`]), and, for a pass along a path, [`PathNorms`].
 #[derive(Clone, Copy, Debug)]
 pub(super) struct LayerNorms {
