@@ -177,7 +177,7 @@ impl LieBijection {
             for r in 0..3 {
                 let w = &soa.weight[r];
                 // Two features at a time, six sums in two lanes each: the shift's sum w cos,
-                // A[v_b, v_b]'s sum w cos (omega . v_b)^2, T's three sum w sin omega_c and
+                // A[v_b, v_b]'s sum w cos (omega . v_b)^2, the three sums w sin omega_c of T' and
                 // sum |w cos| ||omega||^2 >= ||A_r||_F (A_r = sum w cos omega omega^T, row r of
                 // the tensor; by the triangle inequality, ||omega omega^T||_F = ||omega||^2).
                 let mut sums = [[0.0f64; 2]; 6];
@@ -205,7 +205,6 @@ impl LieBijection {
                 tensor_rows[r] = total(5);
             }
             local.slopes[k] = tp.iter().flatten().map(|v| v * v).sum::<f64>().sqrt();
-            // ||A(b)||_F: the off-diagonal entries (xy, xz, yz) count twice.
             // A bound of ||A(b)||_F = sqrt(sum_r ||A_r||_F^2).
             local.curvatures[k] = norm3(&tensor_rows);
             for i in 0..3 {
