@@ -190,6 +190,12 @@ impl Layer {
     }
 }
 
+/// The Euclidean norm of a 3-vector.
+#[inline]
+fn norm3(v: &[f64; 3]) -> f64 {
+    (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt()
+}
+
 /// The spectral norm bound (g + sqrt(g^2 + 4)) / 2 of [[I, G], [0, I]] and its inverse for
 /// ||G||_2 <= g (the singular values of the block shear are those of the 2 x 2 shear by each
 /// singular value of G, and 1).
@@ -222,6 +228,8 @@ pub struct LieBijection {
     layers: Vec<Layer>,
     /// Phi(0), subtracted so that psi(x*) = 0.
     offset: [f64; 6],
+    /// ||Phi(0)||, the scale of the inverse pass's absolute rounding (`LieBijection::rounding`).
+    offset_norm: f64,
     /// prod_k (1 + 3 tol) (G_k + sqrt(G_k^2 + 4)) / 2, the bound of ||J_Phi|| and ||J_Phi^-1||.
     chain_bound: f64,
 }
@@ -308,7 +316,6 @@ impl LieBijection {
                 .collect();
             let linear: [[f64; 3]; 3] =
                 std::array::from_fn(|r| std::array::from_fn(|c| l.linear[3 * r + c]));
-            let norm3 = |v: &[f64; 3]| (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
             let slope_bound = l.linear.iter().map(|c| c * c).sum::<f64>().sqrt()
                 + weights
                     .iter()
@@ -350,6 +357,7 @@ impl LieBijection {
             scales: std::array::from_fn(|k| p.scales[k]),
             layers,
             offset: [0.0; 6],
+            offset_norm: 0.0,
             chain_bound,
             parameters,
         };
@@ -357,6 +365,7 @@ impl LieBijection {
         for &o in &out.offset {
             finite("Phi(0)", o)?;
         }
+        out.offset_norm = out.offset.iter().map(|o| o * o).sum::<f64>().sqrt();
         if !(out.lipschitz().is_finite() && out.inverse_lipschitz().is_finite()) {
             return Err(Error::NotFinite {
                 what: "Lipschitz bound of the LieFlow bijection",

@@ -592,13 +592,10 @@ impl<D, S> ClosedFormValue<D, S> {
                 // Pass 2 stops at pass 1's last point at the latest: its best is no higher than
                 // pass 1's there, so the same check stops it.
                 Some(kept) => {
-                    let mut done = false;
-                    for (k, point) in kept.iter().enumerate().take(filled) {
-                        if visit(k, point).is_break() {
-                            done = true;
-                            break;
-                        }
-                    }
+                    let done = kept[..filled]
+                        .iter()
+                        .enumerate()
+                        .any(|(k, point)| visit(k, point).is_break());
                     // Past the kept points (never, by the argument above, but the rest of the
                     // grid must be examined all the same) the points are computed.
                     if !done {

@@ -9,41 +9,17 @@
 #![allow(missing_docs, clippy::unwrap_used)]
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use ds_models::lieflow::LieFlowParameters;
-use ds_models::{Flow, LieFlowDs};
+use ds_models::Flow;
 use geometry::Ball;
-use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion, Vector3, Vector6};
+use nalgebra::Vector6;
 use rand::{rngs::SmallRng, Rng, SeedableRng};
 use reach_value::{ChartSafety, ClosedFormSettings, ClosedFormValue, ValueFunction};
 use safety_qp::{BarrierFilter, BarrierSettings, FilterStatus, SafetyFilter};
 use std::hint::black_box;
 
-/// The fields of a committed skill file that the bench reads.
-#[derive(serde::Deserialize)]
-struct SkillFile {
-    goal_translation: [f64; 3],
-    goal_quaternion_wxyz: [f64; 4],
-    lieflow: LieFlowParameters,
-}
-
-/// The committed skill's goal pose and DS.
-fn skill(name: &str) -> (Isometry3<f64>, LieFlowDs) {
-    let path = format!(
-        "{}/../../fixtures/models/lieflow_{name}.json",
-        env!("CARGO_MANIFEST_DIR")
-    );
-    let file: SkillFile = serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
-    let [w, i, j, k] = file.goal_quaternion_wxyz;
-    let goal = Isometry3::from_parts(
-        Translation3::from(Vector3::from(file.goal_translation)),
-        UnitQuaternion::from_quaternion(Quaternion::new(w, i, j, k)),
-    );
-    (goal, LieFlowDs::new(file.lieflow).unwrap())
-}
-
 /// One filter tick per state of the nominal rollout past a ball on the trained skill.
 fn trained(c: &mut Criterion, name: &str) {
-    let (goal, ds) = skill(name);
+    let (ds, goal) = se3_scene::trained_skill(name);
     let start = Vector6::new(0.2, -0.1, 0.12, 0.4, -0.3, 0.3);
     let at = |x: &Vector6<f64>| se3::chart_position(&goal, x);
     let p0 = at(&start);

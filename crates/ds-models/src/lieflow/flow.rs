@@ -4,7 +4,8 @@
 
 use super::trig::sin_cos_block;
 use super::{
-    shear_norm, LieBijection, LieFlowDs, MAX_LIE_FEATURES, MAX_LIE_LAYERS, ORTHOGONALITY_TOLERANCE,
+    norm3, shear_norm, LieBijection, LieFlowDs, MAX_LIE_FEATURES, MAX_LIE_LAYERS,
+    ORTHOGONALITY_TOLERANCE,
 };
 use crate::{Flow, FlowWindow, RolloutOrigin, RolloutPoint, ROLLOUT_DATA};
 use nalgebra::{Matrix6, Vector6};
@@ -22,6 +23,15 @@ const LOCAL_LAYERS: usize = (ROLLOUT_DATA - 1) / 4;
 const ROUNDING: f64 = 1e-9;
 
 impl LieBijection {
+    /// The latent error 1e-12 (1 + ||u|| + ||Phi(0)||) that the bounds allow for the inverse
+    /// pass's rounding at a latent point of norm `latent_norm`: the pass computes from
+    /// u + Phi(0), so its states carry an absolute error of a few ulps of that, thousands of
+    /// times below this (docs/math.md, "Path bounds").
+    #[inline]
+    fn rounding(&self, latent_norm: f64) -> f64 {
+        1e-12 * (1.0 + latent_norm + self.offset_norm)
+    }
+
     /// Bounds (L, M) of ||D psi^-1|| and of the second derivative, ||D^2 psi^-1(u)[v, v]|| <=
     /// M ||v||^2, over the latent ball B(`centre`, `radius`) (docs/math.md, "LieFlow flow and
     /// window bounds").
@@ -60,7 +70,7 @@ impl LieBijection {
     ) -> BallBounds {
         let q = 1.0 + 3.0 * ORTHOGONALITY_TOLERANCE;
         // Rounding of the pushed centres, as an absolute widening of the ball.
-        let widening = 1e-12 * (1.0 + centre.norm() + norm6(&self.offset));
+        let widening = self.rounding(centre.norm());
         // A NaN radius is read as the whole space (the global bounds), never as a point.
         let radius = if radius.is_nan() {
             f64::INFINITY
@@ -81,9 +91,9 @@ impl LieBijection {
             if let Some(path) = &local.path {
                 let (tb, sb) = (path.tangents[k], path.seconds[k]);
                 // The segment's conditioner inputs b lie within rs of b_c: the ball's radius,
-                // or the segment's length in b, span (||v_b|| + rho_t) (NaN never tightens).
-                let along = span * (tb + rho_t) + widening;
-                let rs = if along < r { along } else { r };
+                // or the segment's length in b, span (||v_b|| + rho_t) (`min` drops a NaN, so a
+                // NaN never tightens).
+                let rs = (span * (tb + rho_t) + widening).min(r);
                 let change = layer.slope_change(curvature, rs);
                 let gs = (slope + change).min(layer.slope_bound);
                 let ls = q * shear_norm(gs);
@@ -256,28 +266,12 @@ impl super::Layer {
     /// A bound of ||T'(b) - T'(b_c)||_F for ||b - b_c|| <= r, given kappa >= ||A(b_c)||_F: the
     /// derivative of T' in a direction d is the contraction A(b)[d], of norm at most
     /// ||A(b)||_F ||d|| <= (kappa + J ||b - b_c||) ||d||, so integrating along the segment gives
-    /// kappa r + J r^2 / 2; never above K r (docs/math.md, "LieFlow flow and window bounds").
+    /// kappa r + J r^2 / 2; never above K r (K r for a NaN kappa; docs/math.md, "LieFlow flow
+    /// and window bounds").
     #[inline]
     fn slope_change(&self, kappa: f64, r: f64) -> f64 {
-        let local = (kappa + 0.5 * self.twist_bound * r) * r;
-        if local < self.bend_bound * r {
-            local
-        } else {
-            self.bend_bound * r
-        }
+        ((kappa + 0.5 * self.twist_bound * r) * r).min(self.bend_bound * r)
     }
-}
-
-/// The Euclidean norm of a 6-vector.
-#[inline]
-fn norm6(v: &[f64; 6]) -> f64 {
-    v.iter().map(|x| x * x).sum::<f64>().sqrt()
-}
-
-/// The Euclidean norm of a 3-vector.
-#[inline]
-fn norm3(v: &[f64; 3]) -> f64 {
-    (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt()
 }
 
 /// The local norms of each coupling layer at the conditioner input b_k of an inverse pass
@@ -364,12 +358,10 @@ impl LieFlowDs {
             .inverse_bounds_from_local(u0, local, reach, span);
         let (l, m) = (bounds.lipschitz, bounds.second);
         let slack = 1.0 + ROUNDING;
-        // Rounding: the passes compute from u + Phi(0) in floating point, so states and
-        // velocities carry an absolute error as well as a relative one (which the slack
-        // covers), as from a latent error of a few ulps of ||u|| + ||Phi(0)||; the bounds allow
-        // a latent error delta, thousands of times that (next to the attractor, where the motion
-        // itself is tiny, the absolute part is what matters).
-        let delta = 1e-12 * (1.0 + n + norm6(&self.bijection.offset));
+        // Rounding is absolute as well as relative (the slack): the bounds allow a latent error
+        // delta (`LieBijection::rounding`), which matters next to the attractor, where the
+        // motion itself is tiny.
+        let delta = self.bijection.rounding(n);
         let far = n + delta;
         let ball = FlowWindow {
             radius: l * (reach + delta) * slack,

@@ -4,11 +4,11 @@
 //! RK4 integration of x_hat_dot = f(x_hat) (not the closed-form flow); the softmin below the exact
 //! V, and the exact V below the minimum over dense samples.
 
-use super::se3_scene::{goal, scene, START};
-use ds_models::lieflow::{LieFlowDs, LieFlowParameters};
+use super::se3_scene::{goal, scene, trained_skill, START};
+use ds_models::lieflow::LieFlowDs;
 use ds_models::{DynamicalSystem, Flow};
 use geometry::{Ball, SafetyFunction};
-use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector6};
+use nalgebra::Vector6;
 use rand::{rngs::SmallRng, Rng, SeedableRng};
 use reach_value::{
     ChartSafety, ClosedFormSettings, ClosedFormValue, HorizonCap, MinimiserKind, SoftminSettings,
@@ -249,29 +249,6 @@ fn an_obstacle_at_the_goal_is_refused() {
     assert!(v.set_safety(at_goal).is_err());
 }
 
-/// The committed trained LieFlow of CLFD pouring (`fixtures/models/lieflow_pouring.json`, trained
-/// with the slope penalty) and its goal pose.
-fn trained_pouring() -> (LieFlowDs, Isometry3<f64>) {
-    #[derive(serde::Deserialize)]
-    struct SkillFile {
-        goal_translation: [f64; 3],
-        goal_quaternion_wxyz: [f64; 4],
-        lieflow: LieFlowParameters,
-    }
-    let text = std::fs::read_to_string(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../../fixtures/models/lieflow_pouring.json"
-    ))
-    .unwrap();
-    let file: SkillFile = serde_json::from_str(&text).unwrap();
-    let [w, i, j, k] = file.goal_quaternion_wxyz;
-    let goal = Isometry3::from_parts(
-        Translation3::from(nalgebra::Vector3::from(file.goal_translation)),
-        UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, i, j, k)),
-    );
-    (LieFlowDs::new(file.lieflow).unwrap(), goal)
-}
-
 /// On the trained weights the certificate is sound and, with the slope penalty's moderate bounds,
 /// usable: with a 5 cm ball on the nominal path, V >= 0 implies the RK4 rollout misses the ball
 /// on 150 states near the start, and the exact search certifies its minimum (no `Bound`) on most
@@ -279,7 +256,7 @@ fn trained_pouring() -> (LieFlowDs, Isometry3<f64>) {
 /// reference-safe states called unsafe; without the penalty every value was a bound near -1e10).
 #[test]
 fn trained_pouring_weights_give_a_sound_and_usable_value() {
-    let (ds, g) = trained_pouring();
+    let (ds, g) = trained_skill("pouring");
     // A start 25 cm and 0.6 rad from the goal; the ball on its path, 10 cm along it.
     let x0 = Vector6::new(0.2, -0.1, 0.12, 0.4, -0.3, 0.3);
     let p0 = se3::chart_position(&g, &x0);

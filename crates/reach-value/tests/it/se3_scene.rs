@@ -1,6 +1,7 @@
 //! The SE(3) test scene, shared by the integration tests (`se3.rs`) and the SE(3) benches of
 //! reach-value and safety-qp (included there with `#[path]`): random valid LieFlow weights, the
-//! goal pose, the nominal start, and a 5 cm ball on the nominal end-effector path.
+//! goal pose, the nominal start, and a 5 cm ball on the nominal end-effector path; and the
+//! committed CLFD skills' trained weights with their goal poses.
 #![allow(dead_code)]
 
 use ds_models::lieflow::{LieCouplingParameters, LieFlowDs, LieFlowParameters};
@@ -72,4 +73,26 @@ pub fn scene(seed: u64, layers: usize, features: usize) -> (LieFlowDs, ChartSafe
     assert!((centre - g.translation.vector).norm() > 0.1);
     let ball = Ball::new(centre, 0.05).unwrap();
     (ds, ChartSafety::new(g, ball).unwrap())
+}
+
+/// The committed trained LieFlow of a CLFD skill (`fixtures/models/lieflow_<name>.json`,
+/// written by `cargo xtask train-lieflow`) and its goal pose.
+pub fn trained_skill(name: &str) -> (LieFlowDs, Isometry3<f64>) {
+    #[derive(serde::Deserialize)]
+    struct SkillFile {
+        goal_translation: [f64; 3],
+        goal_quaternion_wxyz: [f64; 4],
+        lieflow: LieFlowParameters,
+    }
+    let path = format!(
+        "{}/../../fixtures/models/lieflow_{name}.json",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    let file: SkillFile = serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+    let [w, i, j, k] = file.goal_quaternion_wxyz;
+    let goal = Isometry3::from_parts(
+        Translation3::from(nalgebra::Vector3::from(file.goal_translation)),
+        UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, i, j, k)),
+    );
+    (LieFlowDs::new(file.lieflow).unwrap(), goal)
 }
