@@ -158,6 +158,16 @@ pub enum Error {
         /// The tolerance applied (fraction of `largest_distance`).
         tolerance: f64,
     },
+    /// A trained network is NaN or infinite at one of its own training samples: the loss was
+    /// finite in the normalised units of training, but the weights or the output scale overflow
+    /// in state units.
+    #[error("the trained {what} is not finite at training sample {index}")]
+    TrainedNotFinite {
+        /// The network ("Neural ODE velocity", "value network").
+        what: &'static str,
+        /// The index of the sample, in the order the trainer was given them.
+        index: usize,
+    },
     /// The model's velocity is NaN or infinite where it is evaluated.
     #[error("the model's velocity is not finite at {state:?} ({during} of demonstration {demonstration})")]
     ModelNotFinite {

@@ -9,7 +9,7 @@ use crate::rng::SplitMix64;
 use crate::tape::{Map, Tape, Var};
 use crate::{Error, Trajectory};
 use ds_models::neural::Activation;
-use ds_models::{StableNode, StableNodeParameters};
+use ds_models::{DynamicalSystem, StableNode, StableNodeParameters};
 use nalgebra::{DMatrix, Vector2};
 
 /// Settings of [`fit_stable_node`].
@@ -326,6 +326,20 @@ pub fn fit_stable_node(
     )?;
     let parameters = export(&params, settings, &attractor, data.scale);
     let ds = StableNode::new(parameters.clone()).map_err(Error::Uncertified)?;
+    // The loss is finite in the normalised units; the velocity in state units may still
+    // overflow. Checked at the samples it was trained on (in `prepare`'s order).
+    let mut index = 0;
+    for d in demonstrations {
+        for i in (0..d.positions.len().saturating_sub(1)).step_by(settings.stride.max(1)) {
+            if !ds.velocity(&d.positions[i]).iter().all(|c| c.is_finite()) {
+                return Err(Error::TrainedNotFinite {
+                    what: "Neural ODE velocity",
+                    index,
+                });
+            }
+            index += 1;
+        }
+    }
     Ok(NodeFit {
         ds,
         parameters,

@@ -163,6 +163,17 @@ pub fn fit_value_network<const N: usize>(
         network: export_mlp(&params, Activation::Tanh),
     })
     .map_err(Error::Uncertified)?;
+    // The loss is finite in the normalised units; V_theta = output_scale * net((x - c) / s) may
+    // still overflow in state units, and a non-finite V must never leave the trainer.
+    for (index, x) in states.iter().enumerate() {
+        let (v, g) = network.value_and_gradient(x);
+        if !(v.is_finite() && g.iter().all(|c| c.is_finite())) {
+            return Err(Error::TrainedNotFinite {
+                what: "value network",
+                index,
+            });
+        }
+    }
     Ok(ValueNetFit { network, loss })
 }
 

@@ -548,6 +548,43 @@ fn the_neural_trainers_check_their_limits() {
     ));
 }
 
+/// Training on targets near f64::MAX with a huge step: the loss stays finite in the normalised
+/// units, but the exported V_theta overflows at the training states. The trainer says so
+/// (found by the proptest below on CI: target 1e300, rate 1.3e12).
+#[test]
+fn a_value_network_that_overflows_in_state_units_is_refused() {
+    let states: Vec<Vector2<f64>> = spiral(-1.0, 60)[0].positions.clone();
+    let targets: Vec<f64> = states.iter().map(|x| x.norm() * 1e300).collect();
+    let settings = ValueNetSettings::default()
+        .with_hidden(2)
+        .with_iterations(2)
+        .with_learning_rate(1_328_135_853_615.008_3)
+        .with_seed(1);
+    let err = fit_value_network(&states, &targets, &settings, &mut |_| {}).unwrap_err();
+    assert!(
+        matches!(
+            err,
+            Error::TrainedNotFinite {
+                what: "value network",
+                ..
+            }
+        ),
+        "{err}"
+    );
+    // The same targets with a sane step train to a finite network.
+    let fit = fit_value_network(
+        &states,
+        &targets,
+        &settings.with_learning_rate(1e-2),
+        &mut |_| {},
+    )
+    .unwrap();
+    for x in &states {
+        let (v, g) = fit.network.value_and_gradient(x);
+        assert!(v.is_finite() && g.iter().all(|c| c.is_finite()));
+    }
+}
+
 /// Finite, huge, tiny, NaN and infinite numbers.
 fn any_number() -> impl Strategy<Value = f64> {
     prop_oneof![
