@@ -329,28 +329,30 @@ impl<const N: usize> DynamicalSystem<N> for LpvDs<N> {
         if !max.is_finite() {
             return self.far_field(x);
         }
+        // One pass over the weights w_k = e^(log_k - max) for four sums: S = sum w_k,
+        // sum w_k A_k e, G = sum w_k g_k and sum w_k (A_k + (A_k e) g_k^T); then f = (sum w A e) / S
+        // and J = (sum w (A + A e g^T)) / S - f (G / S)^T, the same J as `jacobian`'s
+        // sum gamma A + sum (A e) (gamma (g - G / S))^T.
         let mut sum = 0.0;
-        let mut mean_g = SVector::<f64, N>::zeros();
-        for i in 0..k {
+        let mut v = SVector::<f64, N>::zeros();
+        let mut g = SVector::<f64, N>::zeros();
+        let mut j = SMatrix::<f64, N, N>::zeros();
+        for (i, c) in self.components.iter().enumerate() {
             // Below e^-40 of the largest a component changes nothing representable in f or J
             // (K e^-40 < 1e-16 relative): skip its exponential, most of the cost.
             let d = log[i] - max;
-            log[i] = if d < -40.0 { 0.0 } else { d.exp() };
-            sum += log[i];
-            mean_g += log[i] * grad[i];
-        }
-        mean_g /= sum;
-        let mut v = SVector::<f64, N>::zeros();
-        let mut j = SMatrix::<f64, N, N>::zeros();
-        for (i, c) in self.components.iter().enumerate() {
-            if log[i] == 0.0 {
+            if d < -40.0 {
                 continue;
             }
-            let gamma = log[i] / sum;
+            let w = d.exp();
             let ae = c.matrix * e;
-            v += gamma * ae;
-            j += gamma * c.matrix + ae * (gamma * (grad[i] - mean_g)).transpose();
+            sum += w;
+            v += w * ae;
+            g += w * grad[i];
+            j += w * c.matrix + (w * ae) * grad[i].transpose();
         }
+        let v = v / sum;
+        let j = j / sum - v * (g / sum).transpose();
         (v, j)
     }
 }

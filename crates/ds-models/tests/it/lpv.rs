@@ -54,6 +54,47 @@ fn jacobian_and_posteriors_are_consistent() {
         .all(|v| v.is_finite()));
 }
 
+/// On the 14-Gaussian JShape fixture, the one-pass f and J (four weighted sums, J taken as
+/// sum w (A + A e g^T) / S - f (G / S)^T) agree with the separate `velocity` and `jacobian`, and
+/// J with central differences, on and beyond the data.
+#[test]
+fn one_pass_velocity_and_jacobian_agree_on_the_jshape_fixture() {
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../fixtures/models/lpvds_jshape.json"
+    );
+    let p: LpvDsParameters<2> =
+        serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+    assert!(
+        p.priors.len() >= 10,
+        "the fixture has {} components",
+        p.priors.len()
+    );
+    let ds = LpvDs::new(p).unwrap();
+    let mut rng = SmallRng::seed_from_u64(5);
+    for k in 0..3000 {
+        // The start box of the data, then ten times wider.
+        let r = if k < 2000 { 0.03 } else { 0.3 };
+        let x = Vector2::new(rng.random_range(-r..r), rng.random_range(-r..r));
+        let (v, j) = (ds.velocity(&x), ds.jacobian(&x));
+        let (v2, j2) = ds.velocity_and_jacobian(&x);
+        assert!((v2 - v).norm() <= 1e-13 * (1.0 + v.norm()), "{x:?}");
+        assert!(
+            (j2 - j).norm() <= 1e-10 * (1.0 + j.norm()),
+            "{x:?}: {j2} against {j}"
+        );
+        for i in 0..2 {
+            let mut d = Vector2::zeros();
+            d[i] = 1e-8;
+            let col = (ds.velocity(&(x + d)) - ds.velocity(&(x - d))) / 2e-8;
+            assert!(
+                (col - j2.column(i)).norm() <= 1e-5 * (1.0 + j2.norm()),
+                "{x:?}"
+            );
+        }
+    }
+}
+
 #[test]
 fn certificate_holds_at_the_certified_rate() {
     let ds = LpvDs::new(parameters()).unwrap();
