@@ -48,7 +48,41 @@ struct Component<const N: usize> {
 pub struct LpvDs<const N: usize> {
     parameters: LpvDsParameters<N>,
     components: Vec<Component<N>>,
+    /// The Gaussians by coordinate, for `velocity_and_jacobian` (up to 32 components).
+    gaussians: Option<Box<Gaussians<N>>>,
     certificate: StabilityCertificate<N>,
+}
+
+/// The components' means, precisions and log-weights by coordinate (structure of arrays), so
+/// that the first pass of `velocity_and_jacobian` over the components runs in SIMD lanes.
+#[derive(Clone, Debug, PartialEq)]
+struct Gaussians<const N: usize> {
+    mean: [[f64; STACK_COMPONENTS]; N],
+    precision: [[[f64; STACK_COMPONENTS]; N]; N],
+    log_weight: [f64; STACK_COMPONENTS],
+}
+
+impl<const N: usize> Gaussians<N> {
+    fn new(components: &[Component<N>]) -> Option<Box<Self>> {
+        if components.len() > STACK_COMPONENTS {
+            return None;
+        }
+        let mut g = Box::new(Self {
+            mean: [[0.0; STACK_COMPONENTS]; N],
+            precision: [[[0.0; STACK_COMPONENTS]; N]; N],
+            log_weight: [f64::NEG_INFINITY; STACK_COMPONENTS],
+        });
+        for (i, c) in components.iter().enumerate() {
+            g.log_weight[i] = c.log_weight;
+            for r in 0..N {
+                g.mean[r][i] = c.mean[r];
+                for q in 0..N {
+                    g.precision[r][q][i] = c.precision[(r, q)];
+                }
+            }
+        }
+        Some(g)
+    }
 }
 
 impl<const N: usize> LpvDs<N> {
@@ -125,6 +159,7 @@ impl<const N: usize> LpvDs<N> {
         let certificate = StabilityCertificate::new(parameters.attractor, p, min_m / c2)?;
         Ok(Self {
             parameters,
+            gaussians: Gaussians::new(&components),
             components,
             certificate,
         })
@@ -309,23 +344,41 @@ impl<const N: usize> DynamicalSystem<N> for LpvDs<N> {
         &self.certificate
     }
 
-    /// One pass over the components for both (the Gaussians are evaluated once), on the stack
-    /// for up to 32 components.
+    /// The Gaussians evaluated once for both, on the stack for up to 32 components (beyond,
+    /// `velocity` and `jacobian`): the log-weights and g_k of every component in SIMD lanes over
+    /// the components by coordinate, then one weighted pass over those within e^-40 of the
+    /// largest.
     fn velocity_and_jacobian(&self, x: &SVector<f64, N>) -> (SVector<f64, N>, SMatrix<f64, N, N>) {
-        let k = self.components.len();
-        if k > STACK_COMPONENTS {
+        let Some(gaussians) = self.gaussians.as_deref() else {
             return (self.velocity(x), self.jacobian(x));
-        }
+        };
+        let k = self.components.len().min(STACK_COMPONENTS);
         let e = x - self.parameters.attractor;
-        let mut log = [0.0; STACK_COMPONENTS];
-        let mut grad = [SVector::<f64, N>::zeros(); STACK_COMPONENTS];
-        let mut max = f64::NEG_INFINITY;
-        for (i, c) in self.components.iter().enumerate() {
-            let d = x - c.mean;
-            grad[i] = -(c.precision * d);
-            log[i] = c.log_weight + 0.5 * d.dot(&grad[i]);
-            max = max.max(log[i]);
+        // g_k = -Sigma_k^-1 (x - mu_k) and the log-weights ln pi_k N_k(x) (up to a common
+        // constant), component by component in SIMD lanes (the entries past K stay -inf).
+        let mut log = [f64::NEG_INFINITY; STACK_COMPONENTS];
+        let mut grad = [[0.0; STACK_COMPONENTS]; N];
+        for i in 0..k {
+            let d: [f64; N] = std::array::from_fn(|r| x[r] - gaussians.mean[r][i]);
+            let mut quadratic = 0.0;
+            for r in 0..N {
+                let mut gr = 0.0;
+                for (q, dq) in d.iter().enumerate() {
+                    gr -= gaussians.precision[r][q][i] * dq;
+                }
+                grad[r][i] = gr;
+                quadratic += d[r] * gr;
+            }
+            log[i] = gaussians.log_weight[i] + 0.5 * quadratic;
         }
+        // The largest, NaN dropped, in two lanes (the entries past K are -inf).
+        let mut lanes = [f64::NEG_INFINITY; 2];
+        for pair in 0..k.div_ceil(2).min(STACK_COMPONENTS / 2) {
+            for (lane, value) in lanes.iter_mut().enumerate() {
+                *value = value.max(log[2 * pair + lane]);
+            }
+        }
+        let max = lanes[0].max(lanes[1]);
         if !max.is_finite() {
             return self.far_field(x);
         }
@@ -346,10 +399,11 @@ impl<const N: usize> DynamicalSystem<N> for LpvDs<N> {
             }
             let w = d.exp();
             let ae = c.matrix * e;
+            let gi = SVector::<f64, N>::from_fn(|r, _| grad[r][i]);
             sum += w;
             v += w * ae;
-            g += w * grad[i];
-            j += w * c.matrix + (w * ae) * grad[i].transpose();
+            g += w * gi;
+            j += w * c.matrix + (w * ae) * gi.transpose();
         }
         let v = v / sum;
         let j = j / sum - v * (g / sum).transpose();
