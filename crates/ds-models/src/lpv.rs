@@ -382,24 +382,31 @@ impl<const N: usize> DynamicalSystem<N> for LpvDs<N> {
         if !max.is_finite() {
             return self.far_field(x);
         }
-        // One pass over the weights w_k = e^(log_k - max) for four sums: S = sum w_k,
-        // sum w_k A_k e, G = sum w_k g_k and sum w_k (A_k + (A_k e) g_k^T); then f = (sum w A e) / S
-        // and J = (sum w (A + A e g^T)) / S - f (G / S)^T, the same J as `jacobian`'s
-        // sum gamma A + sum (A e) (gamma (g - G / S))^T.
+        // One pass over the weights w_k = e^(log_k - max), with g_k centred on g_* of a component
+        // of the largest weight: S = sum w_k, sum w_k A_k e, G = sum w_k (g_k - g_*) and
+        // sum w_k (A_k + (A_k e) (g_k - g_*)^T); then f = (sum w A e) / S and
+        // J = (sum w (A + A e (g - g_*)^T)) / S - f (G / S)^T, which is `jacobian`'s
+        // sum gamma A + sum (A e) (gamma (g - sum gamma g))^T: the g_* terms cancel exactly in
+        // the algebra. Centred, a dominant component adds exactly w A (its g - g_* is 0), so A is
+        // never absorbed into a large A e g^T and subtracted back out, as it would be far from
+        // the data or along a thin covariance (docs/math.md, "LPV-DS Jacobian").
+        let star = log[..k].iter().position(|&l| l == max).unwrap_or(0);
+        let g_star = SVector::<f64, N>::from_fn(|r, _| grad[r][star]);
         let mut sum = 0.0;
         let mut v = SVector::<f64, N>::zeros();
         let mut g = SVector::<f64, N>::zeros();
         let mut j = SMatrix::<f64, N, N>::zeros();
         for (i, c) in self.components.iter().enumerate() {
             // Below e^-40 of the largest a component changes nothing representable in f or J
-            // (K e^-40 < 1e-16 relative): skip its exponential, most of the cost.
+            // (K e^-40 < 1e-16 relative): skip its exponential, most of the cost. A NaN
+            // log-weight (an overflow far from the data) is skipped too, as in `velocity`.
             let d = log[i] - max;
-            if d < -40.0 {
+            if d < -40.0 || d.is_nan() {
                 continue;
             }
             let w = d.exp();
             let ae = c.matrix * e;
-            let gi = SVector::<f64, N>::from_fn(|r, _| grad[r][i]);
+            let gi = SVector::<f64, N>::from_fn(|r, _| grad[r][i]) - g_star;
             sum += w;
             v += w * ae;
             g += w * gi;

@@ -54,9 +54,11 @@ fn jacobian_and_posteriors_are_consistent() {
         .all(|v| v.is_finite()));
 }
 
-/// On the 14-Gaussian JShape fixture, the one-pass f and J (four weighted sums, J taken as
-/// sum w (A + A e g^T) / S - f (G / S)^T) agree with the separate `velocity` and `jacobian`, and
-/// J with central differences, on and beyond the data.
+/// On the 14-Gaussian JShape fixture, the one-pass f and J of `velocity_and_jacobian` agree with
+/// the separate `velocity` and `jacobian` (two passes, J from g_k - sum gamma g), and J with
+/// central differences: on and beyond the data, and far from it (out to 1e6 m, where one
+/// component dominates and a J computed as sum w (A + A e g^T) / S - f (G / S)^T, uncentred,
+/// loses A entirely).
 #[test]
 fn one_pass_velocity_and_jacobian_agree_on_the_jshape_fixture() {
     let path = concat!(
@@ -92,6 +94,54 @@ fn one_pass_velocity_and_jacobian_agree_on_the_jshape_fixture() {
                 "{x:?}"
             );
         }
+    }
+    for radius in [1.0, 10.0, 1e3, 1e4, 1e6, 1e10] {
+        for k in 0..200 {
+            let a = k as f64 * std::f64::consts::TAU / 200.0;
+            let x = Vector2::new(a.cos(), a.sin()) * radius;
+            let j = ds.jacobian(&x);
+            let (_, j2) = ds.velocity_and_jacobian(&x);
+            assert!(
+                (j2 - j).norm() <= 1e-10 * (1.0 + j.norm()),
+                "{x:?}: {j2} against {j}"
+            );
+        }
+    }
+}
+
+/// One component: J = A exactly, however far x is (also where (A e) g^T overflows), and along a
+/// covariance of aspect 1e-12 the one-pass J keeps A to rounding.
+#[test]
+fn one_pass_jacobian_keeps_a_dominant_components_matrix() {
+    let a = Matrix2::new(-1.1, 2.3, -2.3, -1.1);
+    let single = |covariance: Matrix2<f64>| {
+        LpvDs::new(LpvDsParameters {
+            priors: vec![1.0],
+            means: vec![Vector2::zeros()],
+            covariances: vec![covariance],
+            matrices: vec![a],
+            attractor: Vector2::zeros(),
+            lyapunov_matrix: Matrix2::identity(),
+        })
+        .unwrap()
+    };
+    let ds = single(Matrix2::identity());
+    for x in [
+        Vector2::new(1e8, 0.0),
+        Vector2::new(1e154, 0.0),
+        Vector2::new(-3e120, 7e119),
+    ] {
+        let (v, j) = ds.velocity_and_jacobian(&x);
+        assert_eq!(j, a, "at {x:?}");
+        assert_eq!(v, a * x, "at {x:?}");
+    }
+    let thin = single(Matrix2::new(1e-12, 0.0, 0.0, 1.0));
+    for x in [
+        Vector2::new(1.2345678e-3, 0.4321),
+        Vector2::new(1.23e-2, -0.3),
+    ] {
+        let (_, j) = thin.velocity_and_jacobian(&x);
+        assert!((j - a).norm() <= 1e-15 * a.norm(), "at {x:?}: {j}");
     }
 }
 
