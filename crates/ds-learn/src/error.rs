@@ -158,15 +158,27 @@ pub enum Error {
         /// The tolerance applied (fraction of `largest_distance`).
         tolerance: f64,
     },
-    /// A trained network is NaN or infinite at one of its own training samples: the loss was
-    /// finite in the normalised units of training, but the weights or the output scale overflow
-    /// in state units.
+    /// The trained value network is NaN or infinite at one of its own training samples: the loss
+    /// was finite in the normalised units of training, but the weights or the output scale
+    /// overflow in state units.
     #[error("the trained {what} is not finite at training sample {index}")]
     TrainedNotFinite {
-        /// The network ("Neural ODE velocity", "value network").
+        /// The network ("value network").
         what: &'static str,
-        /// The index of the sample, in the order the trainer was given them.
+        /// The index of the state, in the order the trainer was given them.
         index: usize,
+    },
+    /// The trained value network may overflow somewhere: its weights' bound on |V| or on
+    /// ||grad V|| (`bound`, in state units) reaches f64::MAX / 2, so a state exists, or may exist,
+    /// where V or grad V is not finite, although the loss was finite where it was trained.
+    #[error("the trained {what} can overflow: its weights bound {quantity} by {bound:e}, past f64::MAX / 2")]
+    TrainedUnbounded {
+        /// The network ("value network").
+        what: &'static str,
+        /// "|V|" or "||grad V||".
+        quantity: &'static str,
+        /// The bound (+infinity where it overflowed, NaN where a weight is NaN).
+        bound: f64,
     },
     /// The model's velocity is NaN or infinite where it is evaluated.
     #[error("the model's velocity is not finite at {state:?} ({during} of demonstration {demonstration})")]
@@ -175,7 +187,7 @@ pub enum Error {
         demonstration: usize,
         /// The state (N entries).
         state: Vec<f64>,
-        /// Where: "a demonstration sample" or "the reproduction".
+        /// Where: "a sample", "the reproduction" or "a training sample".
         during: &'static str,
     },
     /// A reproduction ([`crate::evaluation::reproduce`]) left the finite numbers: the model's

@@ -327,17 +327,17 @@ pub fn fit_stable_node(
     let parameters = export(&params, settings, &attractor, data.scale);
     let ds = StableNode::new(parameters.clone()).map_err(Error::Uncertified)?;
     // The loss is finite in the normalised units; the velocity in state units may still
-    // overflow. Checked at the samples it was trained on (in `prepare`'s order).
-    let mut index = 0;
-    for d in demonstrations {
+    // overflow. Checked at the samples it was trained on (those `prepare` keeps).
+    for (demonstration, d) in demonstrations.iter().enumerate() {
         for i in (0..d.positions.len().saturating_sub(1)).step_by(settings.stride.max(1)) {
-            if !ds.velocity(&d.positions[i]).iter().all(|c| c.is_finite()) {
-                return Err(Error::TrainedNotFinite {
-                    what: "Neural ODE velocity",
-                    index,
+            let x = d.positions[i];
+            if !ds.velocity(&x).iter().all(|c| c.is_finite()) {
+                return Err(Error::ModelNotFinite {
+                    demonstration,
+                    state: x.iter().copied().collect(),
+                    during: "a training sample",
                 });
             }
-            index += 1;
         }
     }
     Ok(NodeFit {

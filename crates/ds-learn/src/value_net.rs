@@ -77,7 +77,8 @@ pub struct ValueNetProgress {
 
 /// Fits V_theta to `targets` at `states` by mean squared error (inputs centred on their mean and
 /// divided by their largest distance to it; targets divided by their largest magnitude).
-/// Deterministic for a seed.
+/// Deterministic for a seed. A network whose weights allow V_theta or its gradient to overflow
+/// in state units is [`Error::TrainedUnbounded`], never returned.
 pub fn fit_value_network<const N: usize>(
     states: &[SVector<f64, N>],
     targets: &[f64],
@@ -163,8 +164,32 @@ pub fn fit_value_network<const N: usize>(
         network: export_mlp(&params, Activation::Tanh),
     })
     .map_err(Error::Uncertified)?;
-    // The loss is finite in the normalised units; V_theta = output_scale * net((x - c) / s) may
-    // still overflow in state units, and a non-finite V must never leave the trainer.
+    // The loss is finite in the normalised units; V_theta = c net((x - x_c) / s) may still
+    // overflow in state units. With tanh hidden layers (outputs in [-1, 1], slopes in (0, 1]),
+    // |net| <= sum |w_L| + |b_L| and the backward pass's partial products stay below
+    // prod max(1, ||W_l||_F), so with the scales applied (and at least 1, for the unscaled
+    // intermediates) below f64::MAX / 2, V_theta and its gradient are finite wherever the first
+    // layer's pre-activations are (every state short of about f64::MAX / ||W_1|| normalised
+    // lengths from the data; `LearnedValue` refuses a non-finite value as an error).
+    let (c, s) = (output_scale, scale);
+    let last = params.len() - 2;
+    let value_bound = c.max(1.0)
+        * (params[last].iter().map(|w| w.abs()).sum::<f64>()
+            + params[last + 1].iter().map(|b| b.abs()).sum::<f64>());
+    let slope_bound = params
+        .iter()
+        .step_by(2)
+        .fold((c / s).max(1.0), |bound, w| bound * w.norm().max(1.0));
+    for (quantity, bound) in [("|V|", value_bound), ("||grad V||", slope_bound)] {
+        if bound.is_nan() || bound >= 0.5 * f64::MAX {
+            return Err(Error::TrainedUnbounded {
+                what: "value network",
+                quantity,
+                bound,
+            });
+        }
+    }
+    // And at the training states themselves (implied by the bounds; checked all the same).
     for (index, x) in states.iter().enumerate() {
         let (v, g) = network.value_and_gradient(x);
         if !(v.is_finite() && g.iter().all(|c| c.is_finite())) {

@@ -548,9 +548,12 @@ fn the_neural_trainers_check_their_limits() {
     ));
 }
 
-/// Training on targets near f64::MAX with a huge step: the loss stays finite in the normalised
-/// units, but the exported V_theta overflows at the training states. The trainer says so
-/// (found by the proptest below on CI: target 1e300, rate 1.3e12).
+/// Training on targets near f64::MAX: the loss stays finite in the normalised units, but the
+/// exported V_theta can overflow in state units. The trainer refuses the network by the bound of
+/// its weights: at the training states themselves (found by the proptest below on CI: target
+/// 1e300, rate 1.3e12), and where it is finite at every training state but overflows between
+/// them (a cold review's case: targets 1e305 |x| / max |x|, rate 1, 30 steps, where grad V is
+/// -inf next to the data).
 #[test]
 fn a_value_network_that_overflows_in_state_units_is_refused() {
     let states: Vec<Vector2<f64>> = spiral(-1.0, 60)[0].positions.clone();
@@ -564,24 +567,45 @@ fn a_value_network_that_overflows_in_state_units_is_refused() {
     assert!(
         matches!(
             err,
-            Error::TrainedNotFinite {
+            Error::TrainedUnbounded {
                 what: "value network",
                 ..
             }
         ),
         "{err}"
     );
-    // The same targets with a sane step train to a finite network.
-    let fit = fit_value_network(
-        &states,
-        &targets,
-        &settings.with_learning_rate(1e-2),
-        &mut |_| {},
-    )
-    .unwrap();
-    for x in &states {
-        let (v, g) = fit.network.value_and_gradient(x);
-        assert!(v.is_finite() && g.iter().all(|c| c.is_finite()));
+    let largest = states.iter().map(|x| x.norm()).fold(0.0, f64::max);
+    let near_max: Vec<f64> = states.iter().map(|x| 1e305 * x.norm() / largest).collect();
+    let settings = ValueNetSettings::default()
+        .with_hidden(8)
+        .with_iterations(30)
+        .with_learning_rate(1.0)
+        .with_seed(0);
+    let err = fit_value_network(&states, &near_max, &settings, &mut |_| {}).unwrap_err();
+    assert!(
+        matches!(
+            err,
+            Error::TrainedUnbounded {
+                quantity: "||grad V||",
+                ..
+            }
+        ),
+        "{err}"
+    );
+    // Targets of the same size as the first case with a sane step: a network finite on a grid
+    // around the data, as the bound promises.
+    let settings = ValueNetSettings::default()
+        .with_hidden(2)
+        .with_iterations(2)
+        .with_learning_rate(1e-2)
+        .with_seed(1);
+    let fit = fit_value_network(&states, &targets, &settings, &mut |_| {}).unwrap();
+    for i in -40..=40 {
+        for j in -40..=40 {
+            let x = Vector2::new(i as f64, j as f64) * (0.05 * largest);
+            let (v, g) = fit.network.value_and_gradient(&x);
+            assert!(v.is_finite() && g.iter().all(|c| c.is_finite()), "at {x:?}");
+        }
     }
 }
 
