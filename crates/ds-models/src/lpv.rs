@@ -175,16 +175,24 @@ impl<const N: usize> LpvDs<N> {
         self.components.len()
     }
 
-    /// The largest log-weight ln(pi_k N_k(x)) (up to the common constant), for the log-sum-exp.
+    /// ln(pi_k N_k(x)) of component k (up to the common constant): NaN where the quadratic form
+    /// overflows to inf - inf (||x|| ~ 1e150), a component whose weight is then taken as 0, as
+    /// every pass over the components does (`velocity`, `jacobian`, `velocity_and_jacobian`,
+    /// `posteriors`).
+    #[inline]
+    fn log_term(c: &Component<N>, x: &SVector<f64, N>) -> f64 {
+        let d = x - c.mean;
+        c.log_weight - 0.5 * d.dot(&(c.precision * d))
+    }
+
+    /// The largest log-weight ln(pi_k N_k(x)) (up to the common constant), for the log-sum-exp;
+    /// NaN log-terms dropped (-inf if every one is NaN or -inf).
     #[inline]
     fn log_terms_max(&self, x: &SVector<f64, N>) -> f64 {
         self.components
             .iter()
-            .map(|c| c.log_weight - 0.5 * (x - c.mean).dot(&(c.precision * (x - c.mean))))
-            .fold(
-                f64::NEG_INFINITY,
-                |m, l| if l.is_nan() { l } else { m.max(l) },
-            )
+            .map(|c| Self::log_term(c, x))
+            .fold(f64::NEG_INFINITY, f64::max)
     }
 
     /// gamma_k(x) for every component, written into `out`, which must have length K
@@ -212,7 +220,7 @@ impl<const N: usize> LpvDs<N> {
         }
         let mut sum = 0.0;
         for (o, c) in out.iter_mut().zip(&self.components) {
-            *o = (c.log_weight - 0.5 * (x - c.mean).dot(&(c.precision * (x - c.mean))) - max).exp();
+            *o = weight(Self::log_term(c, x), max);
             sum += *o;
         }
         for o in out.iter_mut() {
@@ -281,10 +289,11 @@ impl<const N: usize> DynamicalSystem<N> for LpvDs<N> {
                 return self.far_field(x).0;
             }
             for c in &self.components {
-                let d = x - c.mean;
-                let w = (c.log_weight - 0.5 * d.dot(&(c.precision * d)) - max).exp();
-                sum += w;
-                v += w * (c.matrix * e);
+                let w = weight(Self::log_term(c, x), max);
+                if w > 0.0 {
+                    sum += w;
+                    v += w * (c.matrix * e);
+                }
             }
             return v / sum;
         }
@@ -320,18 +329,21 @@ impl<const N: usize> DynamicalSystem<N> for LpvDs<N> {
         let mut sum = 0.0;
         let mut mean_g = SVector::<f64, N>::zeros();
         for c in &self.components {
-            let d = x - c.mean;
-            let w = (c.log_weight - 0.5 * d.dot(&(c.precision * d)) - max).exp();
-            sum += w;
-            mean_g -= w * (c.precision * d);
+            let w = weight(Self::log_term(c, x), max);
+            if w > 0.0 {
+                sum += w;
+                mean_g -= w * (c.precision * (x - c.mean));
+            }
         }
         mean_g /= sum;
         let mut j = SMatrix::<f64, N, N>::zeros();
         for c in &self.components {
-            let d = x - c.mean;
-            let gamma = (c.log_weight - 0.5 * d.dot(&(c.precision * d)) - max).exp() / sum;
-            let g = -(c.precision * d);
-            j += gamma * c.matrix + (c.matrix * e) * (gamma * (g - mean_g)).transpose();
+            let w = weight(Self::log_term(c, x), max);
+            if w > 0.0 {
+                let gamma = w / sum;
+                let g = -(c.precision * (x - c.mean));
+                j += gamma * c.matrix + (c.matrix * e) * (gamma * (g - mean_g)).transpose();
+            }
         }
         j
     }
@@ -415,6 +427,18 @@ impl<const N: usize> DynamicalSystem<N> for LpvDs<N> {
         let v = v / sum;
         let j = j / sum - v * (g / sum).transpose();
         (v, j)
+    }
+}
+
+/// e^(log - max), the unnormalised weight of a component of log-term `log`: 0 for a NaN log-term
+/// (see `LpvDs::log_term`).
+#[inline]
+fn weight(log: f64, max: f64) -> f64 {
+    let d = log - max;
+    if d.is_nan() {
+        0.0
+    } else {
+        d.exp()
     }
 }
 

@@ -109,6 +109,47 @@ fn one_pass_velocity_and_jacobian_agree_on_the_jshape_fixture() {
     }
 }
 
+/// Far from the JShape data (|x| ~ 1e150) a component's quadratic form can overflow to inf - inf,
+/// a NaN log-weight: every pass takes that component's weight as 0, so f, J, the one-pass f and
+/// J and the posteriors stay finite and agree (a cold review's point; before, `jacobian` was
+/// NaN at the last three points, where the NaN component is not the last one).
+#[test]
+fn a_nan_log_weight_far_from_the_data_counts_as_zero_weight_everywhere() {
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../fixtures/models/lpvds_jshape.json"
+    );
+    let p: LpvDsParameters<2> =
+        serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+    let k = p.priors.len();
+    let ds = LpvDs::new(p).unwrap();
+    let mut gamma = vec![0.0; k];
+    for x in [
+        Vector2::new(2.312154313989697e150, 5.126082230122984e150),
+        Vector2::new(1.3723857330795116e151, 8.502252490862112e150),
+        Vector2::new(1.0607720342766406e151, 6.805188767393257e150),
+        Vector2::new(-1.4783763561115487e151, -7.412661161586167e150),
+    ] {
+        let (v, j) = (ds.velocity(&x), ds.jacobian(&x));
+        let (v2, j2) = ds.velocity_and_jacobian(&x);
+        assert!(
+            v.iter().chain(j.iter()).all(|c| c.is_finite()),
+            "at {x:?}: {v} {j}"
+        );
+        assert!((v2 - v).norm() <= 1e-13 * v.norm(), "at {x:?}");
+        assert!(
+            (j2 - j).norm() <= 1e-10 * (1.0 + j.norm()),
+            "at {x:?}: {j2} against {j}"
+        );
+        ds.posteriors(&x, &mut gamma).unwrap();
+        assert!(
+            gamma.iter().all(|g| g.is_finite() && *g >= 0.0),
+            "at {x:?}: {gamma:?}"
+        );
+        assert!((gamma.iter().sum::<f64>() - 1.0).abs() < 1e-12, "at {x:?}");
+    }
+}
+
 /// One component: J = A exactly, however far x is (also where (A e) g^T overflows), and along a
 /// covariance of aspect 1e-12 the one-pass J keeps A to rounding.
 #[test]
