@@ -409,9 +409,12 @@ impl<const N: usize> DynamicalSystem<N> for LpvDs<N> {
         let mut g = SVector::<f64, N>::zeros();
         let mut j = SMatrix::<f64, N, N>::zeros();
         for (i, c) in self.components.iter().enumerate() {
-            // Below e^-40 of the largest a component changes nothing representable in f or J
-            // (K e^-40 < 1e-16 relative): skip its exponential, most of the cost. A NaN
-            // log-weight (an overflow far from the data) is skipped too, as in `velocity`.
+            // Below e^-40 of the largest a component changes f by less than K e^-40 (1e-16)
+            // relative: skip its exponential, most of the cost. J it changes by up to about
+            // e^-40 (M / m) (1 + 2 ||e|| ||g_k - g_*||) relative (M, m the largest and smallest
+            // ||A_k||): 1e-15 near the data, but growing as |e|^2 far from it (docs/math.md,
+            // "LPV-DS Jacobian"). A NaN log-weight (an overflow far from the data) is skipped
+            // too, as in `velocity`.
             let d = log[i] - max;
             if d < -40.0 || d.is_nan() {
                 continue;
