@@ -54,6 +54,15 @@ fn jacobian_and_posteriors_are_consistent() {
         .all(|v| v.is_finite()));
 }
 
+/// The LPV-DS learned on LASA JShape (fixtures/models/lpvds_jshape.json, 14 Gaussians).
+fn jshape() -> LpvDs<2> {
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../fixtures/models/lpvds_jshape.json"
+    );
+    LpvDs::new(serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()).unwrap()
+}
+
 /// On the 14-Gaussian JShape fixture, the one-pass f and J of `velocity_and_jacobian` agree with
 /// the separate `velocity` and `jacobian` (two passes, J from g_k - sum gamma g), and J with
 /// central differences: on and beyond the data, and far from it (out to 1e6 m, where one
@@ -61,18 +70,12 @@ fn jacobian_and_posteriors_are_consistent() {
 /// loses A entirely).
 #[test]
 fn one_pass_velocity_and_jacobian_agree_on_the_jshape_fixture() {
-    let path = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../../fixtures/models/lpvds_jshape.json"
-    );
-    let p: LpvDsParameters<2> =
-        serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+    let ds = jshape();
     assert!(
-        p.priors.len() >= 10,
+        ds.components() >= 10,
         "the fixture has {} components",
-        p.priors.len()
+        ds.components()
     );
-    let ds = LpvDs::new(p).unwrap();
     let mut rng = SmallRng::seed_from_u64(5);
     for k in 0..3000 {
         // The start box of the data, then ten times wider.
@@ -115,14 +118,8 @@ fn one_pass_velocity_and_jacobian_agree_on_the_jshape_fixture() {
 /// NaN at the last three points, where the NaN component is not the last one).
 #[test]
 fn a_nan_log_weight_far_from_the_data_counts_as_zero_weight_everywhere() {
-    let path = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../../fixtures/models/lpvds_jshape.json"
-    );
-    let p: LpvDsParameters<2> =
-        serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
-    let k = p.priors.len();
-    let ds = LpvDs::new(p).unwrap();
+    let ds = jshape();
+    let k = ds.components();
     let mut gamma = vec![0.0; k];
     for x in [
         Vector2::new(2.312154313989697e150, 5.126082230122984e150),
