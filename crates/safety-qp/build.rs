@@ -6,7 +6,8 @@
 //! not only those that link ds-learn (whose build script links it). Every such binary links
 //! safety-qp, so this script links OpenBLAS where it finds one (`OPENBLAS_LIB_DIR`, else the usual
 //! system folders). The linker's `--as-needed` (rustc's default on Linux) drops it from binaries
-//! that never call it; without OpenBLAS nothing is linked and nothing changes.
+//! that never call it; without OpenBLAS nothing is linked and nothing changes, and a warning says
+//! how to pick up an OpenBLAS installed later.
 
 use std::path::PathBuf;
 
@@ -37,4 +38,13 @@ fn main() {
             return;
         }
     }
+    // Not found. Nothing is linked, which is right unless the build enables ds-learn's `sdp`
+    // feature (e.g. `--all-features`); then the link fails later. Cargo keeps this script's
+    // result until build.rs or OPENBLAS_LIB_DIR changes, so installing OpenBLAS afterwards needs
+    // a rerun: say so once, now.
+    println!(
+        "cargo:warning=OpenBLAS not found (OPENBLAS_LIB_DIR or the usual system folders): fine \
+         unless ds-learn's `sdp` feature is on (--all-features), whose binaries will then fail to \
+         link. Install it (e.g. libopenblas-dev), then run `cargo clean -p safety-qp`."
+    );
 }
