@@ -319,33 +319,42 @@ impl<const N: usize> DynamicalSystem<N> for LpvDs<N> {
     }
 
     /// J = sum_k gamma_k A_k + sum_k (A_k e) (grad gamma_k)^T with
-    /// grad gamma_k = gamma_k (g_k - sum_j gamma_j g_j), g_k = -Sigma_k^-1 (x - mu_k).
+    /// grad gamma_k = gamma_k (g_k - sum_j gamma_j g_j), g_k = -Sigma_k^-1 (x - mu_k), computed as
+    /// `velocity_and_jacobian` does, with g_k centred on a component of the largest weight, but
+    /// over every component whose weight does not underflow (docs/math.md, "LPV-DS Jacobian").
     fn jacobian(&self, x: &SVector<f64, N>) -> SMatrix<f64, N, N> {
         let e = x - self.parameters.attractor;
-        let max = self.log_terms_max(x);
-        if !max.is_finite() {
-            return self.far_field(x).1;
-        }
-        let mut sum = 0.0;
-        let mut mean_g = SVector::<f64, N>::zeros();
-        for c in &self.components {
-            let w = weight(Self::log_term(c, x), max);
-            if w > 0.0 {
-                sum += w;
-                mean_g -= w * (c.precision * (x - c.mean));
+        // The largest log-term and its component (NaN never compares larger).
+        let mut max = f64::NEG_INFINITY;
+        let mut star = None;
+        for (i, c) in self.components.iter().enumerate() {
+            let l = Self::log_term(c, x);
+            if l > max {
+                max = l;
+                star = Some(i);
             }
         }
-        mean_g /= sum;
+        let Some(star) = star.filter(|_| max.is_finite()) else {
+            return self.far_field(x).1;
+        };
+        let c_star = &self.components[star];
+        let g_star = -(c_star.precision * (x - c_star.mean));
+        let mut sum = 0.0;
+        let mut v = SVector::<f64, N>::zeros();
+        let mut g = SVector::<f64, N>::zeros();
         let mut j = SMatrix::<f64, N, N>::zeros();
         for c in &self.components {
             let w = weight(Self::log_term(c, x), max);
             if w > 0.0 {
-                let gamma = w / sum;
-                let g = -(c.precision * (x - c.mean));
-                j += gamma * c.matrix + (c.matrix * e) * (gamma * (g - mean_g)).transpose();
+                let ae = c.matrix * e;
+                let gi = -(c.precision * (x - c.mean)) - g_star;
+                sum += w;
+                v += w * ae;
+                g += w * gi;
+                j += w * c.matrix + (w * ae) * gi.transpose();
             }
         }
-        j
+        j / sum - (v / sum) * (g / sum).transpose()
     }
 
     fn attractor(&self) -> &SVector<f64, N> {

@@ -147,6 +147,52 @@ fn a_nan_log_weight_far_from_the_data_counts_as_zero_weight_everywhere() {
     }
 }
 
+/// Two Gaussians 40.5 apart in log-weight everywhere on the line x = (t, t) (equal quadratic
+/// forms there), where J has the closed form pi_1 A_1 + pi_2 A_2 + pi_1 pi_2 ((A_1 - A_2) x)
+/// (g_1 - g_2)^T: the weak component's term grows like t^2 and is not negligible although its
+/// weight is below e^-40 of the other's. `jacobian` keeps every component whose weight does not
+/// underflow and matches the closed form (the two-pass form it replaced was off by 1e-8 relative
+/// at t = 2^16, by a cold review's measurement); `velocity_and_jacobian` leaves the weak component
+/// out (docs/math.md, "LPV-DS Jacobian") and is checked only where that is negligible.
+#[test]
+fn jacobian_keeps_a_weak_component_where_its_term_matters() {
+    let a1 = Matrix2::new(-1.0, 2.0, -2.0, -1.0);
+    let a2 = -Matrix2::identity();
+    let p1 = (-40.5f64).exp();
+    let (s1, s2) = (
+        Matrix2::new(1.0, 0.0, 0.0, 4.0),
+        Matrix2::new(4.0, 0.0, 0.0, 1.0),
+    );
+    let ds = LpvDs::new(LpvDsParameters {
+        priors: vec![p1, 1.0 - p1],
+        means: vec![Vector2::zeros(), Vector2::zeros()],
+        covariances: vec![s1, s2],
+        matrices: vec![a1, a2],
+        attractor: Vector2::zeros(),
+        lyapunov_matrix: Matrix2::identity(),
+    })
+    .unwrap();
+    for t in [1.0, 4096.0, 16384.0, 65536.0, 262144.0] {
+        let x = Vector2::new(t, t);
+        let g1 = -(s1.try_inverse().unwrap() * x);
+        let g2 = -(s2.try_inverse().unwrap() * x);
+        let expected =
+            p1 * a1 + (1.0 - p1) * a2 + p1 * (1.0 - p1) * ((a1 - a2) * x) * (g1 - g2).transpose();
+        let j = ds.jacobian(&x);
+        assert!(
+            (j - expected).norm() <= 1e-11 * expected.norm(),
+            "at t = {t}: {j} against {expected}"
+        );
+        if t == 1.0 {
+            let (_, j2) = ds.velocity_and_jacobian(&x);
+            assert!(
+                (j2 - expected).norm() <= 1e-14 * expected.norm(),
+                "at t = {t}"
+            );
+        }
+    }
+}
+
 /// One component: J = A exactly, however far x is (also where (A e) g^T overflows), and along a
 /// covariance of aspect 1e-12 the one-pass J keeps A to rounding.
 #[test]
