@@ -339,22 +339,14 @@ impl<const N: usize> DynamicalSystem<N> for LpvDs<N> {
         };
         let c_star = &self.components[star];
         let g_star = -(c_star.precision * (x - c_star.mean));
-        let mut sum = 0.0;
-        let mut v = SVector::<f64, N>::zeros();
-        let mut g = SVector::<f64, N>::zeros();
-        let mut j = SMatrix::<f64, N, N>::zeros();
+        let mut sums = CentredSums::default();
         for c in &self.components {
             let w = weight(Self::log_term(c, x), max);
             if w > 0.0 {
-                let ae = c.matrix * e;
-                let gi = -(c.precision * (x - c.mean)) - g_star;
-                sum += w;
-                v += w * ae;
-                g += w * gi;
-                j += w * c.matrix + (w * ae) * gi.transpose();
+                sums.add(w, &c.matrix, &e, -(c.precision * (x - c.mean)) - g_star);
             }
         }
-        j / sum - (v / sum) * (g / sum).transpose()
+        sums.finish().1
     }
 
     fn attractor(&self) -> &SVector<f64, N> {
@@ -413,10 +405,7 @@ impl<const N: usize> DynamicalSystem<N> for LpvDs<N> {
         // the data or along a thin covariance (docs/math.md, "LPV-DS Jacobian").
         let star = log[..k].iter().position(|&l| l == max).unwrap_or(0);
         let g_star = SVector::<f64, N>::from_fn(|r, _| grad[r][star]);
-        let mut sum = 0.0;
-        let mut v = SVector::<f64, N>::zeros();
-        let mut g = SVector::<f64, N>::zeros();
-        let mut j = SMatrix::<f64, N, N>::zeros();
+        let mut sums = CentredSums::default();
         for (i, c) in self.components.iter().enumerate() {
             // Below e^-40 of the largest a component changes f by less than K e^-40 (1e-16)
             // relative: skip its exponential, most of the cost. J it changes by up to about
@@ -428,17 +417,52 @@ impl<const N: usize> DynamicalSystem<N> for LpvDs<N> {
             if d < -40.0 || d.is_nan() {
                 continue;
             }
-            let w = d.exp();
-            let ae = c.matrix * e;
             let gi = SVector::<f64, N>::from_fn(|r, _| grad[r][i]) - g_star;
-            sum += w;
-            v += w * ae;
-            g += w * gi;
-            j += w * c.matrix + (w * ae) * gi.transpose();
+            sums.add(d.exp(), &c.matrix, &e, gi);
         }
-        let v = v / sum;
-        let j = j / sum - v * (g / sum).transpose();
-        (v, j)
+        sums.finish()
+    }
+}
+
+/// The four weighted sums of the centred one-pass f and J_f (docs/math.md, "LPV-DS Jacobian"):
+/// S = sum w_k, sum w_k A_k e, G = sum w_k (g_k - g_*) and sum w_k (A_k + (A_k e)(g_k - g_*)^T).
+struct CentredSums<const N: usize> {
+    sum: f64,
+    velocity: SVector<f64, N>,
+    gradient: SVector<f64, N>,
+    jacobian: SMatrix<f64, N, N>,
+}
+
+impl<const N: usize> Default for CentredSums<N> {
+    fn default() -> Self {
+        Self {
+            sum: 0.0,
+            velocity: SVector::zeros(),
+            gradient: SVector::zeros(),
+            jacobian: SMatrix::zeros(),
+        }
+    }
+}
+
+impl<const N: usize> CentredSums<N> {
+    /// Adds component k: weight w > 0, its A_k, e = x - x* and g_k - g_*.
+    #[inline]
+    fn add(&mut self, w: f64, a: &SMatrix<f64, N, N>, e: &SVector<f64, N>, g: SVector<f64, N>) {
+        let ae = a * e;
+        self.sum += w;
+        self.velocity += w * ae;
+        self.gradient += w * g;
+        self.jacobian += w * a + (w * ae) * g.transpose();
+    }
+
+    /// f = (sum w A e) / S and J = (sum w (A + A e (g - g_*)^T)) / S - f (G / S)^T.
+    #[inline]
+    fn finish(self) -> (SVector<f64, N>, SMatrix<f64, N, N>) {
+        let f = self.velocity / self.sum;
+        (
+            f,
+            self.jacobian / self.sum - f * (self.gradient / self.sum).transpose(),
+        )
     }
 }
 
