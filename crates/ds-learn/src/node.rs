@@ -136,13 +136,10 @@ pub(crate) fn prepare(
     let mut vs = Vec::new();
     // Every sample is checked, also those the stride skips.
     check_demonstrations(demonstrations)?;
-    for d in demonstrations {
-        let n = d.positions.len();
-        for i in (0..n.saturating_sub(1)).step_by(stride.max(1)) {
-            let (x, v) = (d.positions[i], d.velocities[i]);
-            xs.push(x - attractor);
-            vs.push(v);
-        }
+    for (k, i) in training_samples(demonstrations, stride) {
+        let d = &demonstrations[k];
+        xs.push(d.positions[i] - attractor);
+        vs.push(d.velocities[i]);
     }
     if xs.len() < 10 {
         return Err(Error::TooFewSamples {
@@ -163,6 +160,19 @@ pub(crate) fn prepare(
         states: DMatrix::from_fn(2, b, |r, c| xs[c][r] / scale),
         velocities: DMatrix::from_fn(2, b, |r, c| vs[c][r] / scale),
         scale,
+    })
+}
+
+/// The samples the Neural ODE trains on, as (demonstration, sample index): every `stride`-th of
+/// each demonstration, its last sample left out.
+fn training_samples(
+    demonstrations: &[Trajectory],
+    stride: usize,
+) -> impl Iterator<Item = (usize, usize)> + '_ {
+    demonstrations.iter().enumerate().flat_map(move |(k, d)| {
+        (0..d.positions.len().saturating_sub(1))
+            .step_by(stride.max(1))
+            .map(move |i| (k, i))
     })
 }
 
@@ -327,17 +337,15 @@ pub fn fit_stable_node(
     let parameters = export(&params, settings, &attractor, data.scale);
     let ds = StableNode::new(parameters.clone()).map_err(Error::Uncertified)?;
     // The loss is finite in the normalised units; the velocity in state units may still
-    // overflow. Checked at the samples it was trained on (those `prepare` keeps).
-    for (demonstration, d) in demonstrations.iter().enumerate() {
-        for i in (0..d.positions.len().saturating_sub(1)).step_by(settings.stride.max(1)) {
-            let x = d.positions[i];
-            if !ds.velocity(&x).iter().all(|c| c.is_finite()) {
-                return Err(Error::ModelNotFinite {
-                    demonstration,
-                    state: x.iter().copied().collect(),
-                    during: "a training sample",
-                });
-            }
+    // overflow. Checked at the samples it was trained on.
+    for (demonstration, i) in training_samples(demonstrations, settings.stride) {
+        let x = demonstrations[demonstration].positions[i];
+        if !ds.velocity(&x).iter().all(|c| c.is_finite()) {
+            return Err(Error::ModelNotFinite {
+                demonstration,
+                state: x.iter().copied().collect(),
+                during: "a training sample",
+            });
         }
     }
     Ok(NodeFit {
