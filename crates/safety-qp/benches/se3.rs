@@ -37,21 +37,34 @@ fn trained(c: &mut Criterion, name: &str) {
         .filter(|x| value.evaluate(x).unwrap().value < 0.0)
         .count();
     let filter = BarrierFilter::new(vec![value], BarrierSettings::default()).unwrap();
+    eprintln!("se3 {name}: {unsafe_count} of 32 states unsafe");
+    bench_ticks(
+        c,
+        &format!("se3 trained {name}: V + grad V + BarrierFilter tick (N = 6)"),
+        &filter,
+        &states,
+    );
+}
+
+/// Prints how many of `states` the filter corrects, then benches one tick per state in turn.
+fn bench_ticks<F: SafetyFilter<6>>(
+    c: &mut Criterion,
+    label: &str,
+    filter: &F,
+    states: &[Vector6<f64>],
+) {
     let corrected = states
         .iter()
         .filter(|x| filter.filter(x).unwrap().status != FilterStatus::Passthrough)
         .count();
-    eprintln!("se3 {name}: {unsafe_count} of 32 states unsafe, {corrected} ticks corrected");
+    eprintln!("{label}: {corrected} of {} ticks corrected", states.len());
     let mut i = 0;
-    c.bench_function(
-        &format!("se3 trained {name}: V + grad V + BarrierFilter tick (N = 6)"),
-        |b| {
-            b.iter(|| {
-                i = (i + 1) % states.len();
-                black_box(filter.filter(black_box(&states[i])).unwrap())
-            })
-        },
-    );
+    c.bench_function(label, |b| {
+        b.iter(|| {
+            i = (i + 1) % states.len();
+            black_box(filter.filter(black_box(&states[i])).unwrap())
+        })
+    });
 }
 
 fn trained_skills(c: &mut Criterion) {
@@ -82,20 +95,11 @@ fn bench(c: &mut Criterion) {
                 })
         })
         .collect();
-    let corrected = states
-        .iter()
-        .filter(|x| filter.filter(x).unwrap().status != FilterStatus::Passthrough)
-        .count();
-    eprintln!("se3 filter bench: {corrected} of 16 ticks corrected");
-    let mut i = 0;
-    c.bench_function(
+    bench_ticks(
+        c,
         "se3 LieFlow 8x16: V + grad V + BarrierFilter tick (N = 6)",
-        |b| {
-            b.iter(|| {
-                i = (i + 1) % states.len();
-                black_box(filter.filter(black_box(&states[i])).unwrap())
-            })
-        },
+        &filter,
+        &states,
     );
 }
 

@@ -4,7 +4,7 @@
 
 use super::lieflow::random_parameters;
 use ds_models::lieflow::LieFlowDs;
-use ds_models::{DynamicalSystem, Flow};
+use ds_models::{DynamicalSystem, Flow, FlowWindow};
 use nalgebra::Vector6;
 use rand::{rngs::SmallRng, Rng, SeedableRng};
 
@@ -16,6 +16,49 @@ fn state(rng: &mut SmallRng) -> Vector6<f64> {
             rng.random_range(-2.0..2.0)
         }
     })
+}
+
+/// Asserts that `window` holds on the flow from y at `steps + 1` points of [0, width]:
+/// ||phi_s(y) - y|| <= radius + `slack`, ||f(phi_s y)|| <= speed and ||J_f f|| (the path's exact
+/// acceleration) <= acceleration. Returns the largest ratio of each to its bound.
+fn assert_window_holds(
+    ds: &LieFlowDs,
+    y: &Vector6<f64>,
+    width: f64,
+    window: &FlowWindow,
+    steps: usize,
+    slack: f64,
+    what: &str,
+) -> [f64; 3] {
+    let mut ratios = [0.0f64; 3];
+    for k in 0..=steps {
+        let z = Flow::flow(ds, y, width * k as f64 / steps as f64);
+        let (f, j) = ds.velocity_and_jacobian(&z);
+        let (r, speed, a) = ((z - y).norm(), f.norm(), (j * f).norm());
+        assert!(
+            r <= window.radius + slack,
+            "{what}: radius {r} > {}",
+            window.radius
+        );
+        assert!(
+            speed <= window.speed,
+            "{what}: speed {speed} > {}",
+            window.speed
+        );
+        assert!(
+            a <= window.acceleration,
+            "{what}: acceleration {a} > {}",
+            window.acceleration
+        );
+        for (ratio, value) in ratios.iter_mut().zip([
+            r / window.radius,
+            speed / window.speed,
+            a / window.acceleration,
+        ]) {
+            *ratio = ratio.max(value);
+        }
+    }
+    ratios
 }
 
 #[test]
@@ -62,28 +105,10 @@ fn window_bounds_hold_on_sampled_windows() {
             let width = scale * rng.random_range(0.001..24.0);
             let window = ds.window(&y, width);
             assert!(window.radius.is_finite() && window.acceleration.is_finite());
-            for k in 0..=400 {
-                let s = width * k as f64 / 400.0;
-                let z = Flow::flow(&ds, &y, s);
-                let (f, j) = ds.velocity_and_jacobian(&z);
-                let r = (z - y).norm();
-                let a = (j * f).norm();
-                assert!(r <= window.radius + 1e-13, "radius {r} > {}", window.radius);
-                assert!(
-                    f.norm() <= window.speed,
-                    "speed {} > {}",
-                    f.norm(),
-                    window.speed
-                );
-                assert!(
-                    a <= window.acceleration,
-                    "acceleration {a} > {}",
-                    window.acceleration
-                );
-                ratio_r = ratio_r.max(r / window.radius);
-                ratio_f = ratio_f.max(f.norm() / window.speed);
-                ratio_a = ratio_a.max(a / window.acceleration);
-            }
+            let [r, f, a] = assert_window_holds(&ds, &y, width, &window, 400, 1e-13, "random");
+            ratio_r = ratio_r.max(r);
+            ratio_f = ratio_f.max(f);
+            ratio_a = ratio_a.max(a);
         }
     }
     // Not vacuous (the bounds are global Lipschitz constants, so loose, but not absurdly).
@@ -213,13 +238,7 @@ fn rollout_points_agree_with_the_plain_flow() {
                     worst_window = worst_window.max((a - b).abs() / b.abs().max(1e-300));
                 }
             }
-            for k in 0..=100 {
-                let s = width * k as f64 / 100.0;
-                let z = Flow::flow(&ds, &p.state, s);
-                let (f, j) = ds.velocity_and_jacobian(&z);
-                assert!((z - p.state).norm() <= w.radius + 1e-13);
-                assert!(f.norm() <= w.speed && (j * f).norm() <= w.acceleration);
-            }
+            assert_window_holds(&ds, &p.state, width, &w, 100, 1e-13, "rollout point");
             let s_ref = ds.sensitivity(&x, tau);
             for origin in [&plain, &with_jacobian] {
                 let s = ds.rollout_sensitivity(origin, &p);
@@ -338,19 +357,7 @@ fn window_bounds_hold_next_to_the_attractor() {
             let y = attractor + offset * 10f64.powf(rng.random_range(-12.0..-8.0));
             let width = ds.time_scale() * 10f64.powf(rng.random_range(-4.0..0.0));
             let w = ds.window(&y, width);
-            for k in 0..=50 {
-                let z = Flow::flow(&ds, &y, width * k as f64 / 50.0);
-                let (f, j) = ds.velocity_and_jacobian(&z);
-                assert!(
-                    (z - y).norm() <= w.radius,
-                    "radius {} > {}",
-                    (z - y).norm(),
-                    w.radius
-                );
-                assert!(f.norm() <= w.speed, "speed {} > {}", f.norm(), w.speed);
-                let a = (j * f).norm();
-                assert!(a <= w.acceleration, "acceleration {a} > {}", w.acceleration);
-            }
+            assert_window_holds(&ds, &y, width, &w, 50, 0.0, "next to the attractor");
         }
         let nan = ds.window(&attractor, f64::NAN);
         assert!(nan.radius.is_nan() && nan.speed.is_nan() && nan.acceleration.is_nan());
@@ -409,25 +416,7 @@ fn window_bounds_hold_on_the_trained_skills() {
             ] {
                 assert!((a - b).abs() <= 1e-6 * b.abs(), "{skill}: {a} vs {b}");
             }
-            for k in 0..=200 {
-                let s = width * k as f64 / 200.0;
-                let z = Flow::flow(&ds, &p.state, s);
-                let (f, j) = ds.velocity_and_jacobian(&z);
-                let r = (z - p.state).norm();
-                assert!(r <= w.radius + 1e-13, "{skill}: radius {r} > {}", w.radius);
-                assert!(
-                    f.norm() <= w.speed,
-                    "{skill}: speed {} > {}",
-                    f.norm(),
-                    w.speed
-                );
-                let a = (j * f).norm();
-                assert!(
-                    a <= w.acceleration,
-                    "{skill}: acceleration {a} > {}",
-                    w.acceleration
-                );
-            }
+            assert_window_holds(&ds, &p.state, width, &w, 200, 1e-13, skill);
             if short && p.velocity.norm() > 1e-3 {
                 worst_short_speed = worst_short_speed.min(p.velocity.norm() / w.speed);
             }
